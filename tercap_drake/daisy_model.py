@@ -27,8 +27,8 @@ MODEL_PATH = pathlib.Path(__file__).resolve().parents[1] / "models" / "daisy" / 
 
 GEAR_RATIOS = {"X8-9": 272.22, "X8-16": 762.22}
 ROTOR_INERTIA = 1.0e-7  # kg m^2 at the motor; reflected 0.0074 (X8-9), 0.058 (X8-16)
-DEFAULT_KP = (150.0, 300.0, 150.0)   # N·m/rad per joint of a leg (J1, J2, J3)
-DEFAULT_KD = (2.0, 4.0, 2.0)         # N·m·s/rad
+DEFAULT_KP = (1000,2500,1000)   # N·m/rad per joint of a leg (J1, J2, J3)
+DEFAULT_KD = (6,15,6)         # N·m·s/rad
 ELEMENT_RADIUS = 0.03                # solid-sphere radius for element inertias
 
 CHASSIS_SIZE = (0.36, 0.26, 0.12)    # collision/visual box of the chassis [m]

@@ -1,0 +1,64 @@
+"""Shared pieces of the ``tercap`` sub-commands: common flags, output folders, progress bars."""
+
+import pathlib
+import sys
+import time
+
+from tercap_drake import scenario as scn
+from tercap_drake.run_config import load_run_config
+
+
+def add_scenario_arg(parser, default: str) -> None:
+    parser.add_argument("--scenario", default=default,
+                        help=f"built-in scenario name or path to a scenario YAML (default: {default};"
+                             " `tercap scenarios` lists them)")
+
+
+def add_output_args(parser, default_out: str, meshcat: bool = True, replay: bool = True) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default: {default_out})")
+    parser.add_argument("--config", default=None, help="run configuration YAML (see docs/configuration.md)")
+    if meshcat:
+        parser.add_argument("--meshcat", action="store_true",
+                            help="show the run live in Meshcat (prints the URL; localhost only)")
+    if replay:
+        parser.add_argument("--replay", default=None, metavar="FILE.html",
+                            help="write a standalone Meshcat HTML replay of the run")
+
+
+def setup(args):
+    """Scenario, run config and output folder from the common flags."""
+    scenario = scn.load_scenario(args.scenario)
+    config = load_run_config(getattr(args, "config", None))
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return scenario, config, out
+
+
+def meshcat_if_asked(args):
+    if getattr(args, "meshcat", False) or getattr(args, "replay", None):
+        from diagrams.simulation import make_meshcat
+        m = make_meshcat()
+        if getattr(args, "meshcat", False):
+            print(f"Meshcat: {m.web_url()}", flush=True)
+        return m
+    return None
+
+
+class SimProgress:
+    """A tqdm bar over simulated time (shown on a terminal; quiet in logs and tests)."""
+
+    def __init__(self, total_s: float, desc: str):
+        from tqdm import tqdm
+        self._bar = tqdm(total=round(total_s, 2), desc=desc, unit="sim s", leave=False,
+                         disable=not sys.stderr.isatty(), bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+        self._last = 0.0
+        self.t0 = time.time()
+
+    def __call__(self, t: float, total: float | None = None) -> None:
+        t = round(t, 2)
+        if t > self._last:
+            self._bar.update(t - self._last)
+            self._last = t
+
+    def close(self) -> None:
+        self._bar.close()

@@ -1,0 +1,207 @@
+"""The simulated Daisy: MultibodyPlant + SceneGraph + terrain, behind the robot block's ports.
+
+Stage: robot (simulation). The block is a Drake ``Diagram`` with the same ports as the hardware
+system (``hardware_interface.hebi_system``), so swapping one for the other changes one block:
+
+* inputs ``desired_state`` (36 = [q_d; v_d], model joint order) feeding the actuators' implicit
+  PD controllers (HEBI's position/velocity control), ``tau_feedforward`` (18, optional);
+* outputs ``q``, ``v``, ``tau`` (18; ``tau`` is the total joint actuation, what a HEBI module
+  reports as effort), ``body_orientation`` (4, w x y z of the chassis in W, as an IMU would give);
+* simulation-only outputs: ``X_WB`` (ground-truth chassis pose), ``contact_results``,
+  ``query_object`` (for visualisers), ``plant_state``.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from tercap_drake import daisy as d
+from tercap_drake import daisy_model
+from tercap_drake import scenario as scn
+from tercap_drake import terrain
+
+
+@dataclasses.dataclass
+class SimConfig:
+    """Physics settings. Defaults are the fastest whose foot sinkage on every preset stays
+    within 10% of a fine reference (benchmarks/contact_settings.py)."""
+    time_step: float = 0.002
+    discrete_contact_approximation: str = "lagged"   # lagged | sap | similar
+    contact: terrain.ContactConfig = dataclasses.field(default_factory=terrain.ContactConfig)
+    kp: list[float] = dataclasses.field(default_factory=lambda: list(daisy_model.DEFAULT_KP))
+    kd: list[float] = dataclasses.field(default_factory=lambda: list(daisy_model.DEFAULT_KD))
+    initial_height: float = -1.0  # chassis height at t = 0 [m]; < 0: feet just touching z = 0
+
+
+@dataclasses.dataclass
+class RobotHandles:
+    """Things the diagram builders need beyond the ports."""
+    plant: object
+    scene_graph: object
+    model: object
+    terrain: terrain.TerrainGeometry
+    foot_bodies: list            # BodyIndex of the tibia carrying each foot, leg order
+    foot_geometries: list        # GeometryId of each foot sphere
+    chassis_geometries: list
+    joint_q_index: np.ndarray    # plant q index of each model joint
+    joint_v_index: np.ndarray
+
+
+class PlantStateAdapter(LeafSystem):
+    """Plant state and actuation -> the robot block's measured outputs (what HEBI reports)."""
+
+    def __init__(self, plant, q_index: np.ndarray, v_index: np.ndarray):
+        super().__init__()
+        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
+        self._qi, self._vi = np.asarray(q_index), np.asarray(v_index) + self._nq
+        self._state = self.DeclareVectorInputPort("plant_state", self._nq + self._nv)
+        self._act = self.DeclareVectorInputPort("actuation", d.NUM_JOINTS)
+        st = {self._state.ticket()}
+        self.DeclareVectorOutputPort("q", d.NUM_JOINTS, self.CalcQ, prerequisites_of_calc=st)
+        self.DeclareVectorOutputPort("v", d.NUM_JOINTS, self.CalcV, prerequisites_of_calc=st)
+        self.DeclareVectorOutputPort("tau", d.NUM_JOINTS, self.CalcTau,
+                                     prerequisites_of_calc={self._act.ticket()})
+        self.DeclareVectorOutputPort("body_orientation", 4, self.CalcBodyOrientation,
+                                     prerequisites_of_calc=st)
+        self.DeclareAbstractOutputPort("X_WB", lambda: AbstractValue.Make(RigidTransform()),
+                                       self.CalcX_WB, prerequisites_of_calc=st)
+
+    def CalcQ(self, context, out):
+        out.SetFromVector(self._state.Eval(context)[self._qi])
+
+    def CalcV(self, context, out):
+        out.SetFromVector(self._state.Eval(context)[self._vi])
+
+    def CalcTau(self, context, out):
+        out.SetFromVector(self._act.Eval(context))
+
+    def CalcBodyOrientation(self, context, out):
+        quat = self._state.Eval(context)[:4]
+        out.SetFromVector(quat / np.linalg.norm(quat))
+
+    def CalcX_WB(self, context, out):
+        x = self._state.Eval(context)
+        quat = x[:4] / np.linalg.norm(x[:4])
+        out.set_value(RigidTransform(Quaternion(quat), x[4:7]))
+
+
+def initial_chassis_height(sc: scn.Scenario) -> float:
+    """Chassis height that puts the nominal feet's bottoms on the surface z = 0."""
+    return d.NOMINAL_BODY_HEIGHT
+
+
+def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
+    """The robot block as a Diagram, and the handles the pipeline builders need."""
+    approx = config.discrete_contact_approximation
+    if approx not in ("lagged", "sap", "similar"):
+        raise ValueError(f"discrete_contact_approximation '{approx}' is unknown (lagged, sap, similar);"
+                         " TAMSI silently disables the implicit PD controllers")
+    builder = DiagramBuilder()
+    plant_config = MultibodyPlantConfig(
+        time_step=config.time_step,
+        contact_model="hydroelastic_with_fallback" if config.contact.model == "hydroelastic" else "point",
+        discrete_contact_approximation=approx)
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    model = Parser(plant).AddModels(str(daisy_model.MODEL_PATH))[0]
+    sap = approx == "sap"
+    terrain_geometry = terrain.add_terrain(plant, scenario, config.contact, sap=sap)
+    inspector = scene_graph.model_inspector()
+    foot_bodies, foot_geoms = [], []
+    for leg in range(d.NUM_LEGS):
+        body = plant.GetBodyByName(f"L{leg + 1}_tibia", model)
+        foot_bodies.append(body.index())
+        gids = [g for g in plant.GetCollisionGeometriesForBody(body)
+                if inspector.GetName(g).endswith(f"L{leg + 1}_foot")]
+        foot_geoms.append(gids[0])
+    chassis_geoms = list(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("chassis", model)))
+    terrain.set_foot_contact(plant, scene_graph, foot_geoms, config.contact, sap=sap)
+    terrain.set_chassis_contact(plant, scene_graph, chassis_geoms, sap=sap)
+    names = d.joint_names()
+    for i, name in enumerate(names):
+        act = plant.GetJointActuatorByName(name, model)
+        j = i % d.JOINTS_PER_LEG
+        act.set_controller_gains(PdControllerGains(p=config.kp[j], d=config.kd[j]))
+    plant.Finalize()
+    q_index = np.array([plant.GetJointByName(n, model).position_start() for n in names])
+    v_index = np.array([plant.GetJointByName(n, model).velocity_start() for n in names])
+    # The desired-state port is in actuator order; the model declares actuators in joint order.
+    for i, name in enumerate(names):
+        assert plant.GetJointActuatorByName(name, model).input_start() == i
+    assert plant.GetBodyByName("chassis", model).floating_positions_start() == 0
+
+    adapter = builder.AddNamedSystem("measurements", PlantStateAdapter(plant, q_index, v_index))
+    builder.Connect(plant.get_state_output_port(), adapter.GetInputPort("plant_state"))
+    builder.Connect(plant.get_net_actuation_output_port(model), adapter.GetInputPort("actuation"))
+    builder.ExportInput(plant.get_desired_state_input_port(model), "desired_state")
+    builder.ExportInput(plant.get_actuation_input_port(model), "tau_feedforward")
+    for port in ("q", "v", "tau", "body_orientation", "X_WB"):
+        builder.ExportOutput(adapter.GetOutputPort(port), port)
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_state_output_port(), "plant_state")
+    diagram = builder.Build()
+    diagram.set_name("simulated_daisy")
+    handles = RobotHandles(plant, scene_graph, model, terrain_geometry, foot_bodies, foot_geoms,
+                           chassis_geoms, q_index, v_index)
+    return diagram, handles
+
+
+def set_initial_state(handles: RobotHandles, root_context, scenario: scn.Scenario,
+                      config: SimConfig, q_joints: np.ndarray | None = None) -> None:
+    """Put the chassis over the scenario's start pose with the nominal stance, at rest."""
+    plant = handles.plant
+    pc = plant.GetMyMutableContextFromRoot(root_context)
+    q_joints = d.nominal_joint_positions() if q_joints is None else np.asarray(q_joints)
+    z = config.initial_height if config.initial_height >= 0 else initial_chassis_height(scenario)
+    yaw = scenario.start.yaw
+    X_WB = RigidTransform(RollPitchYaw(0, 0, yaw), [scenario.start.xy[0], scenario.start.xy[1], z])
+    plant.SetFreeBodyPose(pc, plant.GetBodyByName("chassis", handles.model), X_WB)
+    q = plant.GetPositions(pc)
+    q[handles.joint_q_index] = q_joints
+    plant.SetPositions(pc, q)
+    plant.SetVelocities(pc, np.zeros(plant.num_velocities()))
+
+
+def foot_contact_forces_W(contact_results, handles: RobotHandles) -> np.ndarray:
+    """Force of the terrain on each foot in W (6x3), summed over its contacts (ground truth for
+    the observer; simulation only). Hydroelastic forces are reported on the body of geometry M,
+    point-contact forces on body B: each is flipped when the foot is the other side."""
+    F = np.zeros((d.NUM_LEGS, 3))
+    foot_of_geometry = {g: leg for leg, g in enumerate(handles.foot_geometries)}
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        f = info.F_Ac_W().translational()
+        if surface.id_M() in foot_of_geometry:
+            F[foot_of_geometry[surface.id_M()]] += f
+        elif surface.id_N() in foot_of_geometry:
+            F[foot_of_geometry[surface.id_N()]] -= f
+    foot_of_body = {b: leg for leg, b in enumerate(handles.foot_bodies)}
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        f = info.contact_force()
+        if info.bodyB_index() in foot_of_body:
+            F[foot_of_body[info.bodyB_index()]] += f
+        elif info.bodyA_index() in foot_of_body:
+            F[foot_of_body[info.bodyA_index()]] -= f
+    return F
+
+
+def chassis_in_contact(contact_results, handles: RobotHandles) -> bool:
+    """True when the chassis box touches anything (the robot fell)."""
+    chassis = handles.plant.GetBodyByName("chassis", handles.model).index()
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if chassis in (info.bodyA_index(), info.bodyB_index()):
+            return True
+    return False
