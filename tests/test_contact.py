@@ -1,0 +1,161 @@
+"""Contact estimation: eqs. 6-7 cores, the estimator system, the simulated contact sensor."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
+                              AddRigidHydroelasticProperties, Box, ProximityProperties, Sphere)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from tercap_drake.config import load_typed
+from tercap_drake.contact import (ContactConfig, ContactEstimator, ContactSensorConfig,
+                                  ContactSensorSim, contact_from_grf, contact_from_sensor,
+                                  estimate_contact, foot_forces_W, sensor_readings)
+
+
+def _F_B(fz):
+    F = np.zeros((6, 3))
+    F[:, 2] = fz
+    return F.ravel()
+
+
+def test_grf_threshold_eq6():
+    fz = np.array([-9.0, 0.0, 1e-6, 30.0, -0.1, 60.0])
+    np.testing.assert_array_equal(contact_from_grf(fz), [0, 0, 1, 1, 0, 1])
+    np.testing.assert_array_equal(contact_from_grf(fz, f_c=20.0), [0, 0, 0, 1, 0, 1])
+    np.testing.assert_array_equal(estimate_contact(ContactConfig(), _F_B(fz)), [0, 0, 1, 1, 0, 1])
+
+
+def test_grf_hysteresis():
+    kw = dict(hysteresis=True, f_on=5.0, f_off=1.0)
+    prev = np.array([0, 0, 0, 1, 1, 1], bool)
+    fz = np.array([0.5, 3.0, 6.0, 0.5, 3.0, 6.0])
+    np.testing.assert_array_equal(contact_from_grf(fz, prev, **kw), [0, 0, 1, 0, 1, 1])
+    # A noisy signal around 3 N never toggles once on, and never turns on from off.
+    noise = 3.0 + np.random.default_rng(0).uniform(-1.5, 1.5, (200, 6))
+    c_on, c_off = np.ones(6, bool), np.zeros(6, bool)
+    for row in noise:
+        c_on, c_off = contact_from_grf(row, c_on, **kw), contact_from_grf(row, c_off, **kw)
+        assert c_on.all() and not c_off.any()
+
+
+def test_sensor_threshold_eq7():
+    np.testing.assert_array_equal(contact_from_sensor([0.05, 0.2, 0.3, 0.0, 1.0, 0.11], [0.1] * 6),
+                                  [0, 1, 1, 0, 1, 1])
+    np.testing.assert_array_equal(contact_from_sensor([0.2] * 6, [0.1, 0.3, 0.1, 0.3, 0.1, 0.3]),
+                                  [1, 0, 1, 0, 1, 0])
+
+
+def test_config_validation_and_yaml():
+    c = load_typed(ContactConfig, text="mode: sensor\nr_c: [0.2, 0.2, 0.2, 0.2, 0.2, 0.3]\n")
+    assert c.mode == "sensor" and c.r_c[5] == 0.3 and c.f_c == 0.0
+    for bad in (ContactConfig(mode="vision"), ContactConfig(hysteresis=True, f_on=1.0, f_off=2.0),
+                ContactConfig(r_c=[0.1])):
+        with pytest.raises(ValueError):
+            bad.validate()
+    s = load_typed(ContactSensorConfig, text="noise_std: 0.0\nseed: 4\n")
+    assert s.noise_std == 0.0 and s.seed == 4
+
+
+def test_estimator_system_grf_with_hysteresis():
+    est = ContactEstimator(ContactConfig(hysteresis=True, f_on=5.0, f_off=1.0))
+    assert est.num_input_ports() == 1 and est.get_input_port(0).get_name() == "F_B"
+    ctx = est.CreateDefaultContext()
+    out = est.GetOutputPort("contact")
+    assert out.Eval(ctx).tolist() == [0.0] * 6
+    for fz, expected in (([6, 3, 0, 6, 3, 0], [1, 0, 0, 1, 0, 0]),
+                         ([3, 3, 3, 0.5, 6, 6], [1, 0, 0, 0, 1, 1]),
+                         ([0.5] * 6, [0] * 6)):
+        est.GetInputPort("F_B").FixValue(ctx, _F_B(fz))
+        ctx.SetDiscreteState(est.EvalUniquePeriodicDiscreteUpdate(ctx).value())
+        assert out.Eval(ctx).tolist() == expected
+
+
+def test_estimator_system_sensor_mode():
+    est = ContactEstimator(ContactConfig(mode="sensor", r_c=[0.1, 0.1, 0.1, 0.5, 0.5, 0.5]))
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("contact_sensor").FixValue(ctx, [0.2, 0.0, 0.6, 0.2, 0.0, 0.6])
+    sim = Simulator(est, ctx)
+    sim.AdvanceTo(0.01)
+    assert est.GetOutputPort("contact").Eval(ctx).tolist() == [1, 0, 1, 0, 0, 1]
+
+
+def test_sensor_curve_saturates_and_noise_is_seeded():
+    cfg = ContactSensorConfig(noise_std=0.0)
+    r = sensor_readings([0.0, 2.5, 20.0, 200.0, 1e4, 9.81], cfg, 0)
+    assert r[0] == 0.0 and r[3] < 1.0 and r[4] == pytest.approx(1.0)
+    assert np.all(np.diff(r[:5]) > 0)
+    assert r[1] > 0.1 > sensor_readings([1.5], cfg, 0)[0]  # r_c = 0.1 is about 2.1 N
+    noisy = ContactSensorConfig(noise_std=0.02, seed=5)
+    a, b = sensor_readings([10.0] * 6, noisy, 7), sensor_readings([10.0] * 6, noisy, 7)
+    assert np.array_equal(a, b) and not np.array_equal(a, sensor_readings([10.0] * 6, noisy, 8))
+
+
+def _drop_plant(point_contact: bool, sphere_first: bool):
+    """Six free spheres ("feet"); only leg 2's sphere is over the compliant box, the others hang
+    in the air far away. Returns the diagram, the plant and the six body indices."""
+    b = DiagramBuilder()
+    model = "point" if point_contact else "hydroelastic_with_fallback"
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3, contact_model=model,
+                                                      discrete_contact_approximation="lagged"), b)
+    box = ProximityProperties()
+    AddCompliantHydroelasticProperties(0.1, 1e6, box)
+    AddContactMaterial(dissipation=5.0, point_stiffness=1e4, friction=CoulombFriction(0.8, 0.8),
+                       properties=box)
+
+    def add_box():
+        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0, 0, -0.05]),
+                                        Box(1.0, 1.0, 0.1), "box", box)
+    if not sphere_first:
+        add_box()
+    bodies = []
+    for leg in range(6):
+        body = plant.AddRigidBody(f"foot{leg}", SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.025)))
+        props = ProximityProperties()
+        AddRigidHydroelasticProperties(0.01, props)
+        AddContactMaterial(point_stiffness=1e6, friction=CoulombFriction(0.8, 0.8), properties=props)
+        plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(0.025), f"foot{leg}", props)
+        bodies.append(body.index())
+    if sphere_first:
+        add_box()
+    plant.Finalize()
+    return b, plant, bodies
+
+
+@pytest.mark.parametrize("point_contact, sphere_first", [(False, False), (False, True), (True, False)])
+def test_contact_sensor_sim_on_a_resting_sphere(point_contact, sphere_first):
+    b, plant, bodies = _drop_plant(point_contact, sphere_first)
+    cfg = ContactSensorConfig(noise_std=0.0)
+    sensor = b.AddSystem(ContactSensorSim(plant, bodies, cfg))
+    est = b.AddSystem(ContactEstimator(ContactConfig(mode="sensor")))
+    b.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    b.Connect(sensor.GetOutputPort("contact_sensor"), est.GetInputPort("contact_sensor"))
+    diagram = b.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    for leg, body in enumerate(bodies):
+        xyz = [0.0, 0.0, 0.03] if leg == 2 else [10.0 + leg, 0.0, 2.0]
+        plant.SetFreeBodyPose(pc, plant.get_body(body), RigidTransform(xyz))
+    sim.AdvanceTo(0.6)
+    results = plant.get_contact_results_output_port().Eval(pc)
+    n_hydro, n_point = results.num_hydroelastic_contacts(), results.num_point_pair_contacts()
+    assert (n_hydro, n_point) == ((0, 1) if point_contact else (1, 0))
+    if not point_contact:  # the two registration orders put the foot on either side (M or N)
+        foot_is_M = results.hydroelastic_contact_info(0).contact_surface().id_M() in sensor.foot_of_geometry
+        assert foot_is_M == sphere_first
+    F = foot_forces_W(results, sensor.foot_of_geometry)
+    assert F[2, 2] == pytest.approx(9.81, rel=0.05)  # the box pushes the sphere up
+    assert np.all(F[[0, 1, 3, 4, 5]] == 0.0)
+    readings = sensor.GetOutputPort("contact_sensor").Eval(sensor.GetMyContextFromRoot(ctx))
+    assert readings[2] == pytest.approx(1.0 - np.exp(-9.81 / 20.0), rel=0.05)
+    assert est.GetOutputPort("contact").Eval(est.GetMyContextFromRoot(ctx)).tolist() == [0, 0, 1, 0, 0, 0]
+
+
+def test_contact_sensor_sim_needs_six_feet():
+    _, plant, bodies = _drop_plant(False, False)
+    with pytest.raises(ValueError):
+        ContactSensorSim(plant, bodies[:5])
