@@ -1,0 +1,329 @@
+"""Tripod gait controller (thesis 7.5, eq. 13-15; Figs 34-35).
+
+Stage: planning -> robot. Moves the base along a path of 2D nodes with the alternating tripod
+gait: tripod 0 = legs {0, 3, 4} and tripod 1 = legs {1, 2, 5} swap between swing and stance
+every half cycle.
+
+Each half cycle starts by comparing the measured base pose X_MB with the current target node:
+the step is ``L = k_px |p_tgt - p_curr|`` toward the target and the turn is
+``theta = k_ptheta * limit_angle(theta_tgt - theta_curr)`` (eq. 13, 14), both clamped to what
+the legs can reach (the step is shrunk until every foot target has an inverse-kinematics
+solution at both ends of the stance). Intermediate nodes are passed without stopping: when a
+node is closer than one full step, the target slides along the path to the next segment.
+
+Timing. The thesis gives T = 1.5 s, dt = 1/240 s and n = 120 points per swing, while its own
+eq. 15 n = T / (2 dt) gives 180. We read T as the full gait cycle (each tripod swings once), so
+a swing lasts T/2 = 0.75 s and has n = T / (2 dt) = 180 control points at dt; an optional
+double-support time can be added after each swing. All three are configurable; n is derived.
+
+Swing trajectory. The thesis' eq. 16-19 carry typos (eq. 17 reads ``r (t - cos t)``). We use the
+true cycloid, for phase s in [0, 1]:
+
+    horizontal progress  chi(s) = s - sin(2 pi s) / (2 pi)        (0 -> 1, zero slope at both ends)
+    height               h(s)   = c (1 - cos(2 pi s)) / 2          (0 -> c -> 0, zero slope at ends)
+
+so the foot leaves and reaches the ground with zero velocity. Stance feet move linearly in the
+body frame by the opposite of the body's planar motion, so the body advances by the step.
+Touch-down targets are placed half a step ahead of the neutral stance (assuming the next step
+equals this one), which keeps the feet centred on the neutral stance over a cycle.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from tercap_drake import daisy as d
+from tercap_drake.messages import Path
+
+
+@dataclasses.dataclass
+class GaitConfig:
+    period: float = 1.5              # T: full gait cycle [s] (both tripods swing once)
+    dt: float = 1.0 / 240.0          # control period [s]
+    double_support: float = 0.0      # extra all-feet-down time after each swing [s]
+    clearance: float = 0.06          # c: swing apex above the stance height [m]
+    k_px: float = 1.0                # step gain (eq. 13)
+    k_ptheta: float = 1.0            # turn gain (eq. 14)
+    max_step: float = 0.15           # largest body translation per half cycle [m]
+    max_turn: float = 0.3            # largest body rotation per half cycle [rad]
+    stance_radius: float = d.NOMINAL_STANCE_RADIUS
+    body_height: float = d.NOMINAL_BODY_HEIGHT
+    position_tolerance: float = 0.02   # a node is reached within this distance [m]
+    heading_tolerance: float = 0.03    # ... and this heading error [rad]
+
+    @property
+    def swing_points(self) -> int:
+        """n = T / (2 dt) (eq. 15)."""
+        return int(round(self.period / (2.0 * self.dt)))
+
+    @property
+    def half_cycle_ticks(self) -> int:
+        return self.swing_points + int(round(self.double_support / self.dt))
+
+
+def limit_angle(a: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def _rot2(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def cycloid(s: float) -> tuple[float, float, float, float]:
+    """chi, dchi/ds, h/c, d(h/c)/ds of the swing at phase s (see module docstring)."""
+    w = 2.0 * math.pi
+    return (s - math.sin(w * s) / w, 1.0 - math.cos(w * s),
+            0.5 * (1.0 - math.cos(w * s)), 0.5 * w * math.sin(w * s))
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfCycle:
+    """One half cycle: which tripod swings, the planar body motion, and the foot end points."""
+    swing_tripod: int
+    step_B: np.ndarray        # body translation over the half cycle, in the start body frame (3,)
+    turn: float               # body rotation over the half cycle [rad]
+    p_start: np.ndarray       # foot positions in B at s = 0 (6x3)
+    p_touchdown: np.ndarray   # swing feet targets in B at s = 1 (6x3; stance rows unused)
+
+
+class TripodGait:
+    """Pure core: plans half cycles and evaluates foot and joint targets at a phase."""
+
+    def __init__(self, config: GaitConfig):
+        self.config = config
+        self.neutral = d.nominal_foot_positions(config.stance_radius, config.body_height)
+        self.q_neutral = d.inverse_kinematics(self.neutral)
+
+    # ---------------------------------------------------------------- stepping
+    def stance_position(self, p0: np.ndarray, step_B: np.ndarray, turn: float, s: float) -> np.ndarray:
+        """Where a ground-fixed point p0 (start body frame) is in the body frame at phase s."""
+        return (p0 - s * step_B) @ _rot2(-s * turn).T
+
+    def touchdown_targets(self, step_B: np.ndarray, turn: float) -> np.ndarray:
+        return self.neutral @ _rot2(0.5 * turn).T + 0.5 * step_B
+
+    def reachable(self, plan: HalfCycle) -> bool:
+        swing = d.TRIPODS[plan.swing_tripod]
+        for s in (0.0, 1.0):
+            p = self.stance_position(plan.p_start, plan.step_B, plan.turn, s)
+            p[list(swing)] = plan.p_touchdown[list(swing)] if s == 1.0 else plan.p_start[list(swing)]
+            for leg in range(d.NUM_LEGS):
+                try:
+                    d.leg_ik(leg, p[leg])
+                except d.UnreachableTargetError:
+                    return False
+        return True
+
+    def plan(self, swing_tripod: int, p_start: np.ndarray, step_B, turn: float) -> HalfCycle:
+        """A half cycle with the requested step, shrunk until every foot target is reachable."""
+        cfg = self.config
+        step_B = np.array([step_B[0], step_B[1], 0.0], float)
+        norm = np.linalg.norm(step_B)
+        if norm > cfg.max_step:
+            step_B *= cfg.max_step / norm
+        turn = float(np.clip(turn, -cfg.max_turn, cfg.max_turn))
+        for _ in range(12):
+            plan = HalfCycle(swing_tripod, step_B, turn, p_start, self.touchdown_targets(step_B, turn))
+            if self.reachable(plan):
+                return plan
+            step_B, turn = 0.7 * step_B, 0.7 * turn
+        return HalfCycle(swing_tripod, np.zeros(3), 0.0, p_start, self.touchdown_targets(np.zeros(3), 0.0))
+
+    def feet(self, plan: HalfCycle, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Foot positions in B and their rates d/ds at phase s in [0, 1]."""
+        cfg = self.config
+        p = self.stance_position(plan.p_start, plan.step_B, plan.turn, s)
+        eps = 1e-4
+        dp = (self.stance_position(plan.p_start, plan.step_B, plan.turn, s + eps)
+              - self.stance_position(plan.p_start, plan.step_B, plan.turn, s - eps)) / (2 * eps)
+        chi, dchi, h, dh = cycloid(s)
+        for leg in d.TRIPODS[plan.swing_tripod]:
+            a, b = plan.p_start[leg], plan.p_touchdown[leg]
+            p[leg] = a + (b - a) * chi
+            p[leg, 2] += cfg.clearance * h
+            dp[leg] = (b - a) * dchi
+            dp[leg, 2] += cfg.clearance * dh
+        return p, dp
+
+    def joints(self, p_BF: np.ndarray, dp_BF_dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions (IK, clamped) and velocities (J^-1 pdot) for foot targets."""
+        q = np.concatenate([d.leg_ik(leg, p_BF[leg], clamp=True) for leg in range(d.NUM_LEGS)])
+        v = np.empty(d.NUM_JOINTS)
+        for leg in range(d.NUM_LEGS):
+            sl = d.leg_slice(leg)
+            J = d.leg_jacobian(leg, q[sl])
+            try:
+                v[sl] = np.linalg.solve(J, dp_BF_dt[leg])
+            except np.linalg.LinAlgError:
+                v[sl] = 0.0
+        limit = d.VELOCITY_LIMITS
+        return q, np.clip(v, -limit, limit)
+
+
+# -------------------------------------------------------------------- path following
+
+@dataclasses.dataclass
+class Follower:
+    """Which node of which path the controller is heading for (mutable, owned by the system)."""
+    path: Path | None = None
+    index: int = 0
+    done: bool = True
+
+
+def planar_pose(X_MB: RigidTransform) -> tuple[float, float, float]:
+    p = X_MB.translation()
+    R = X_MB.rotation().matrix()
+    return float(p[0]), float(p[1]), math.atan2(R[1, 0], R[0, 0])
+
+
+def next_step(follower: Follower, pose, config: GaitConfig) -> tuple[np.ndarray, float]:
+    """Step (in B) and turn for the next half cycle toward the follower's target (eq. 13-14)."""
+    if follower.path is None or follower.done or not follower.path.nodes:
+        return np.zeros(2), 0.0
+    nodes = follower.path.nodes
+    x, y, yaw = pose
+    last = len(nodes) - 1
+    # Pass nodes that are already reached (position and heading).
+    while follower.index <= last:
+        n = nodes[follower.index]
+        near = math.hypot(n.x - x, n.y - y) < config.position_tolerance
+        aligned = abs(limit_angle(n.yaw - yaw)) < config.heading_tolerance
+        if near and (aligned or follower.index < last):
+            follower.index += 1
+        else:
+            break
+    if follower.index > last:
+        follower.done = bool(follower.path.final)
+        follower.index = last
+        return np.zeros(2), 0.0
+    n = nodes[follower.index]
+    tx, ty, tyaw = n.x, n.y, n.yaw
+    dist = math.hypot(tx - x, ty - y)
+    reach = config.max_step / max(config.k_px, 1e-9)
+    if dist < reach and follower.index < last:
+        # Slide the target along the next segment so intermediate nodes do not stop the robot.
+        nxt = nodes[follower.index + 1]
+        seg = np.array([nxt.x - tx, nxt.y - ty])
+        seg_len = float(np.linalg.norm(seg))
+        if seg_len > 1e-9:
+            u = seg / seg_len
+            # Point on the segment at distance `reach` from the robot (circle-line intersection).
+            w = np.array([tx - x, ty - y])
+            b = float(w @ u)
+            disc = b * b - (w @ w - reach * reach)
+            t = min(seg_len, -b + math.sqrt(max(disc, 0.0)))
+            tx, ty = tx + t * u[0], ty + t * u[1]
+            tyaw = nxt.yaw
+        follower.index += 1
+    e_M = np.array([tx - x, ty - y])
+    c, s = math.cos(-yaw), math.sin(-yaw)
+    e_B = np.array([c * e_M[0] - s * e_M[1], s * e_M[0] + c * e_M[1]])
+    step = config.k_px * e_B
+    turn = config.k_ptheta * limit_angle(tyaw - yaw)
+    return step, turn
+
+
+# -------------------------------------------------------------------- the system
+
+@dataclasses.dataclass
+class _GaitState:
+    tick: int = 0
+    half_cycle: HalfCycle | None = None   # the current (or, when standing, the last) half cycle
+    swing_tripod: int = 1
+    follower: Follower = dataclasses.field(default_factory=Follower)
+    last_path_id: int = -1
+    settle_cycles: int = 0           # neutralising half cycles still owed after stopping
+    half_cycles: int = 0
+
+    def __deepcopy__(self, memo):
+        # Drake clones abstract state every update; the half cycle is immutable and the follower
+        # is small, so a shallow copy with its own follower is enough.
+        new = dataclasses.replace(self)
+        new.follower = dataclasses.replace(self.follower)
+        return new
+
+
+class TripodGaitController(LeafSystem):
+    """Inputs ``path`` (abstract Path) and ``X_MB``; outputs ``desired_state`` (36 = [q_d; v_d]),
+    ``gait_phase`` (6: 1 swinging, 0 in stance), ``gait_progress`` (2: phase s in the half cycle,
+    swinging tripod or -1 when standing) and ``path_progress`` (3: path id, target node index,
+    done flag). Runs a periodic update every ``dt``."""
+
+    def __init__(self, config: GaitConfig | None = None):
+        super().__init__()
+        self.config = config or GaitConfig()
+        self.core = TripodGait(self.config)
+        self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(Path(())))
+        self._X = self.DeclareAbstractInputPort("X_MB", AbstractValue.Make(RigidTransform()))
+        q0 = self.core.q_neutral
+        self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(d.NUM_JOINTS), np.zeros(6), [0.0, -1.0], [-1.0, 0.0, 1.0]]))
+        standing = HalfCycle(1, np.zeros(3), 0.0, self.core.neutral, self.core.neutral)
+        self._state = self.DeclareAbstractState(AbstractValue.Make(
+            _GaitState(tick=self.config.half_cycle_ticks, half_cycle=standing, swing_tripod=1)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.config.dt, 0.0, self._Update)
+        self.DeclareVectorOutputPort("desired_state", 2 * d.NUM_JOINTS, self.CalcDesiredState,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("gait_phase", 6, lambda c, o: o.SetFromVector(self._disc(c)[36:42]),
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("gait_progress", 2, lambda c, o: o.SetFromVector(self._disc(c)[42:44]),
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("path_progress", 3, lambda c, o: o.SetFromVector(self._disc(c)[44:47]),
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _disc(self, context):
+        return context.get_discrete_state(self._xd).value()
+
+    def CalcDesiredState(self, context, output: BasicVector):
+        output.SetFromVector(self._disc(context)[:36])
+
+    def _Update(self, context, state):
+        cfg = self.config
+        gs: _GaitState = state.get_mutable_abstract_state(int(self._state)).get_value()
+        path = self._path.Eval(context)
+        if path.id != gs.last_path_id and path.nodes:
+            gs.follower = Follower(path, 0, False)
+            gs.last_path_id = path.id
+        standing = False
+        if gs.tick >= cfg.half_cycle_ticks:
+            p_start = self.core.feet(gs.half_cycle, 1.0)[0]
+            step, turn = next_step(gs.follower, planar_pose(self._X.Eval(context)), cfg)
+            moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4
+            if moving:
+                gs.settle_cycles = 2  # then two zero steps bring both tripods back to neutral
+            if moving or gs.settle_cycles > 0:
+                if not moving:
+                    gs.settle_cycles -= 1
+                gs.swing_tripod = 1 - gs.swing_tripod
+                gs.half_cycle = self.core.plan(gs.swing_tripod, p_start, step, turn)
+                gs.tick = 0
+                gs.half_cycles += 1
+            else:
+                standing = True
+        xd = state.get_mutable_discrete_state(self._xd).get_mutable_value()
+        if standing:
+            p, dp = self.core.feet(gs.half_cycle, 1.0)
+            q, _ = self.core.joints(p, np.zeros((6, 3)))
+            xd[:36] = np.concatenate([q, np.zeros(d.NUM_JOINTS)])
+            xd[36:42] = 0.0
+            xd[42:44] = [0.0, -1.0]
+        else:
+            n_swing = cfg.swing_points
+            s = min(gs.tick / n_swing, 1.0)
+            p, dp_ds = self.core.feet(gs.half_cycle, s)
+            rate = 1.0 / (n_swing * cfg.dt) if gs.tick < n_swing else 0.0
+            q, v = self.core.joints(p, dp_ds * rate)
+            xd[:36] = np.concatenate([q, v])
+            phase = np.zeros(6)
+            if gs.tick < n_swing:
+                phase[list(d.TRIPODS[gs.half_cycle.swing_tripod])] = 1.0
+            xd[36:42] = phase
+            xd[42:44] = [s, gs.half_cycle.swing_tripod]
+            gs.tick += 1
+        f = gs.follower
+        xd[44:47] = [gs.last_path_id, f.index, 1.0 if (f.done and standing) or f.path is None else 0.0]

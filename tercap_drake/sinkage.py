@@ -1,0 +1,80 @@
+"""Foot sinkage rig: one Daisy foot pressed into a terrain material with a known load.
+
+Stage: simulated world (calibration and benchmarks). A 0.05 m sphere on a vertical prismatic
+joint carries a dead load (the share of the robot's weight a stance foot carries) onto a patch of
+one material, with the same contact settings as the full simulation. It answers "how deep does a
+foot sink in this material with these settings", which is what the material presets are
+calibrated on and what ``benchmarks/contact_settings.py`` compares between settings.
+"""
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.geometry import Sphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, SpatialInertia, UnitInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from tercap_drake import daisy as d
+from tercap_drake import scenario as scn
+from tercap_drake import terrain
+
+TRIPOD_LOAD_N = d.ROBOT_MASS * d.GRAVITY / 3.0
+
+
+@dataclasses.dataclass
+class SinkageResult:
+    material: str
+    load_n: float
+    sinkage_m: float          # depth of the sphere's bottom below the surface at rest
+    wall_time_s: float
+    sim_time_s: float
+
+
+def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: float = 0.002,
+                 resolution_hint: float = 0.0125, approximation: str = "lagged",
+                 contact_model: str = "hydroelastic", settle_s: float = 1.5,
+                 buried_depth: float | None = None, layer_thickness: float = 0.1,
+                 materials: dict | None = None) -> SinkageResult:
+    """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material``.
+
+    With ``buried_depth`` a plate lies under the patch with its top that far below the surface.
+    """
+    sc = scn.Scenario(name="rig", arena=scn.Arena(size=[1.0, 1.0], margin=0.0), layer_thickness=layer_thickness,
+                      default_material=material, floor_margin=0.0, start=scn.Start(xy=[0.5, 0.5]))
+    if buried_depth is not None:
+        sc.buried = [scn.Buried(material="plate", center=[0.5, 0.5], size=[0.4, 0.4], depth=buried_depth)]
+    if materials:
+        sc.materials = materials
+    builder = DiagramBuilder()
+    cfg = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation=approximation,
+                               contact_model="hydroelastic_with_fallback" if contact_model == "hydroelastic" else "point")
+    plant, scene_graph = AddMultibodyPlant(cfg, builder)
+    contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint)
+    sap = approximation == "sap"
+    terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
+    mass = load_n / d.GRAVITY
+    body = plant.AddRigidBody("foot", SpatialInertia(mass, np.zeros(3), UnitInertia.SolidSphere(d.FOOT_RADIUS)))
+    gid = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(d.FOOT_RADIUS), "foot",
+                                          terrain._proximity(scn.Material(), contact, sap))
+    rig = plant.AddFrame(FixedOffsetFrame("rig", plant.world_frame(), RigidTransform([0.5, 0.5, 0.0])))
+    plant.AddJoint(PrismaticJoint("slide", rig, body.body_frame(), [0, 0, 1]))
+    terrain.set_foot_contact(plant, scene_graph, [gid], contact, sap=sap)
+    plant.Finalize()
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    pc = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    plant.SetPositions(pc, [d.FOOT_RADIUS])
+    t0 = time.time()
+    sim.AdvanceTo(settle_s)
+    z = plant.GetPositions(plant.GetMyContextFromRoot(sim.get_context()))[0]
+    return SinkageResult(material, load_n, float(d.FOOT_RADIUS - z), time.time() - t0, settle_s)
+
+
+def secant_stiffness(material: str, loads=(0.5 * TRIPOD_LOAD_N, TRIPOD_LOAD_N), **kw) -> float:
+    """(F2 - F1) / (z2 - z1) between two loads [N/m]: the local spring rate of the material."""
+    a, b = (foot_sinkage(material, f, **kw) for f in loads)
+    return (b.load_n - a.load_n) / (b.sinkage_m - a.sinkage_m)
