@@ -74,14 +74,14 @@ def clamp_command(q_d: np.ndarray, v_d: np.ndarray, tau_ff: np.ndarray):
 def fault_command(action: str, q_hold: np.ndarray):
     """(position, velocity, effort) commanded after a fault.
 
-    ``hold``: the positions measured when the fault tripped, zero velocity, zero feed-forward
-    effort (the modules' position loops hold the robot where it stood). ``limp``: NaN in every
-    field, which HEBI modules read as "no set point" and stop driving the joint.
+    ``hold``: the positions measured when the fault tripped (not clamped: holding must not
+    move a joint; the firmware limits still apply), zero velocity, zero feed-forward effort
+    (the modules' position loops hold the robot where it stood). ``limp``: NaN in every field,
+    which HEBI modules read as "no set point" and stop driving the joint.
     """
     n = len(q_hold)
     if action == "hold":
-        return np.clip(q_hold, daisy.POSITION_LIMITS_LOWER, daisy.POSITION_LIMITS_UPPER), \
-            np.zeros(n), np.zeros(n)
+        return np.array(q_hold, float), np.zeros(n), np.zeros(n)
     if action == "limp":
         nan = np.full(n, np.nan)
         return nan, nan.copy(), nan.copy()
