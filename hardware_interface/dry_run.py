@@ -85,6 +85,8 @@ def dry_run(config: HebiConfig | None = None, *, lookup=None, out=print) -> DryR
                 modules[name]["actuator_type"] = reported[i]
                 expected = daisy.ACTUATOR_TYPES[i % daisy.JOINTS_PER_LEG]
                 out(f"  {name:16s} type {reported[i] or '?':6s} (expected {expected})  "
+                    f"mechanical {columns['mechanical_type'][i]}  "
+                    f"electrical {columns['electrical_type'][i]}  "
                     f"firmware {columns['firmware_type'][i]} {columns['firmware_revision'][i]}  "
                     f"serial {columns['serial'][i]}")
             problems = safety.actuator_type_mismatches(reported, names)
