@@ -182,7 +182,8 @@ class HebiHardwareSystem(LeafSystem):
     ``info``: a hebi-py ``GroupInfo`` or any object with list-valued ``mechanical_type`` /
     ``electrical_type`` (and optionally ``name``) attributes; default ``group.request_info()``.
     ``event_sink(t, kind, data)``: called for every fault and notice (e.g. ``RunLogWriter.
-    write_event``). ``fault_events`` lists the faults, oldest first.
+    write_event``). ``fault_events`` lists the faults, oldest first (kept on the system
+    object, like the group itself: one system drives one run).
     """
 
     def __init__(self, group, config: HebiConfig | None = None, *, info=None, event_sink=None):
