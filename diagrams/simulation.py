@@ -18,10 +18,12 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.common.value import AbstractValue
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from tercap_drake import daisy as d
 from tercap_drake import sim_robot
+from tercap_drake.gait import TripodGaitController
 from tercap_drake.observer import EndEffectorStateObserver
 
 
@@ -65,6 +67,19 @@ class SimulationDiagram:
 
     def connect_desired_state(self, port) -> None:
         self.builder.Connect(port, self.robot.GetInputPort("desired_state"))
+
+    def add_gait(self, config) -> "TripodGaitController":
+        """The tripod gait controller driving the robot from X_MB (its ``path`` input is left to
+        the caller: a fixed path source or a planner)."""
+        gait = self.builder.AddNamedSystem("gait", TripodGaitController(config))
+        self.builder.Connect(self.X_MB_port, gait.GetInputPort("X_MB"))
+        self.connect_desired_state(gait.GetOutputPort("desired_state"))
+        self.gait = gait
+        return gait
+
+    def add_fixed_path(self, path) -> None:
+        src = self.builder.AddNamedSystem("path", ConstantValueSource(AbstractValue.Make(path)))
+        self.builder.Connect(src.get_output_port(), self.gait.GetInputPort("path"))
 
     def build(self):
         self.diagram = self.builder.Build()

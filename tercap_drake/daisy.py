@@ -244,18 +244,30 @@ class PointMass:
     body: int  # 0 chassis, 1 coxa (after J1), 2 femur (after J2), 3 tibia (after J3)
 
 
+# HRDF element centres of mass at q = 0 in the leg frame, per build (hebi-py's 'com' frames of
+# left.hrdf / right.hrdf). The right build is not a plain mirror: the twisted link flips which
+# side of the link the J2 and J3 housings' centres sit on.
+_LEG_MASSES = {
+    1.0: [(0.480, (-0.0145, -0.0031, 0.0242), 0),   # J1 X8-9 housing
+          (0.215, (0.0, -0.0200, 0.0726), 1),       # X5 heavy bracket
+          (0.500, (-0.0145, 0.0017, 0.1032), 1),    # J2 X8-16 housing
+          (0.329, (0.1625, 0.0426, 0.1001), 2),     # first X5 link
+          (0.480, (0.3105, -0.0016, 0.0970), 2),    # J3 X8-9 housing
+          (0.329, (0.4875, -0.0425, 0.1001), 3),    # second X5 link
+          (0.060, (0.6500, -0.0625, 0.1001), 3)],   # foot
+    -1.0: [(0.480, (-0.0145, -0.0031, 0.0242), 0),
+           (0.215, (0.0, 0.0200, 0.0726), 1),
+           (0.500, (-0.0145, -0.0017, 0.0970), 1),
+           (0.329, (0.1625, -0.0426, 0.1001), 2),
+           (0.480, (0.3105, 0.0016, 0.1032), 2),
+           (0.329, (0.4875, 0.0425, 0.1001), 3),
+           (0.060, (0.6500, 0.0625, 0.1001), 3)],
+}
+
+
 def leg_point_masses(side: float) -> list[PointMass]:
-    """HRDF element masses of one leg and their centres at q = 0 (leg frame, left build mirrored)."""
-    s = side
-    return [
-        PointMass(0.480, (-0.0145, -0.0031 * s, 0.0242), 0),   # J1 X8-9 housing
-        PointMass(0.215, (0.0, -0.0200 * s, 0.0726), 1),       # X5 heavy bracket
-        PointMass(0.500, (-0.0145, 0.0017 * s, 0.1032), 1),    # J2 X8-16 housing
-        PointMass(0.329, (0.1625, 0.0426 * s, 0.1001), 2),     # first X5 link
-        PointMass(0.480, (0.3105, -0.0016 * s, 0.0970), 2),    # J3 X8-9 housing
-        PointMass(0.329, (0.4875, -0.0425 * s, 0.1001), 3),    # second X5 link
-        PointMass(0.060, (0.6500, -0.0625 * s, 0.1001), 3),    # foot
-    ]
+    """HRDF element masses of one leg and their centres at q = 0 (leg frame)."""
+    return [PointMass(m, p, b) for m, p, b in _LEG_MASSES[float(side)]]
 
 
 def _element_position(side: float, pm: PointMass, q_leg: np.ndarray) -> np.ndarray:

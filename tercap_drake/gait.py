@@ -54,6 +54,7 @@ class GaitConfig:
     body_height: float = d.NOMINAL_BODY_HEIGHT
     position_tolerance: float = 0.02   # a node is reached within this distance [m]
     heading_tolerance: float = 0.03    # ... and this heading error [rad]
+    start_delay: float = 0.5           # stand this long first so the body settles [s]
 
     @property
     def swing_points(self) -> int:
@@ -290,7 +291,9 @@ class TripodGaitController(LeafSystem):
             gs.follower = Follower(path, 0, False)
             gs.last_path_id = path.id
         standing = False
-        if gs.tick >= cfg.half_cycle_ticks:
+        if gs.tick >= cfg.half_cycle_ticks and context.get_time() + 1e-9 < cfg.start_delay:
+            standing = True
+        elif gs.tick >= cfg.half_cycle_ticks:
             p_start = self.core.feet(gs.half_cycle, 1.0)[0]
             step, turn = next_step(gs.follower, planar_pose(self._X.Eval(context)), cfg)
             moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4

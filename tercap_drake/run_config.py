@@ -8,12 +8,14 @@ the key (``tercap_drake.config.load_typed``).
 import dataclasses
 
 from tercap_drake.config import load_typed
+from tercap_drake.gait import GaitConfig
 from tercap_drake.sim_robot import SimConfig
 
 
 @dataclasses.dataclass
 class RunConfig:
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
+    gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
 
 
 def load_run_config(path=None) -> RunConfig:

@@ -1,0 +1,43 @@
+"""``tercap walk``: walk a path with the tripod gait on a scenario and judge the walk."""
+
+import math
+
+from tercap_drake import paths
+from tercap_drake.commands import common
+from tercap_drake.records import write_json
+
+HELP = "walk a path with the tripod gait and measure the footfalls"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--path", default="straight",
+                        help="straight | turn | square | lawnmower | FILE (waypoint YAML)")
+    common.add_scenario_arg(parser, "flat_floor")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: long enough to finish the path)")
+    parser.add_argument("--length", type=float, default=2.0, help="straight path length [m]")
+    parser.add_argument("--angle", type=float, default=90.0, help="turn angle [deg]")
+    parser.add_argument("--side", type=float, default=1.0, help="square side [m]")
+    parser.add_argument("--spacing", type=float, default=0.5, help="lawnmower lane spacing [m]")
+    common.add_output_args(parser, "runs/walk")
+
+
+def run(args) -> int:
+    from tercap_drake.walking import run_walk
+    scenario, config, out = common.setup(args)
+    path = paths.make_path(args.path, scenario, length=args.length, angle=math.radians(args.angle),
+                           side=args.side, spacing=args.spacing)
+    meshcat = common.meshcat_if_asked(args)
+    metrics = run_walk(scenario, config, path, path_name=args.path, duration=args.duration,
+                       meshcat=meshcat, out_dir=out, replay=args.replay)
+    metrics.pop("_sim")
+    metrics.pop("_recorder")
+    write_json(out / "metrics.json", metrics)
+    keys = ("sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "mean_speed_mps",
+            "final_position_error_m", "final_heading_error_rad", "max_heading_error_rad",
+            "min_body_height_m", "fell")
+    for k in keys:
+        v = metrics[k]
+        print(f"  {k:26s} {v:.4f}" if isinstance(v, float) else f"  {k:26s} {v}")
+    print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\ntop view: {out / 'top_view.png'}")
+    return 1 if metrics["fell"] else 0

@@ -1,0 +1,188 @@
+"""Walking runs: advance a simulation while recording the base trajectory and judging the walk.
+
+Stage: experiment support (reads the diagram's ports between simulator steps; no pipeline
+logic). Used by ``tercap walk`` and, for the base trajectory, by ``tercap explore``.
+"""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from pydrake.math import RollPitchYaw
+
+from tercap_drake import daisy as d
+from tercap_drake import sim_robot
+from tercap_drake.gait import limit_angle, planar_pose
+from tercap_drake.records import CsvRecorder
+
+TRAJECTORY_COLUMNS = (["time", "x", "y", "z", "roll", "pitch", "yaw"]
+                      + [f"phase_{i}" for i in range(d.NUM_LEGS)] + ["target_node"])
+FALL_TILT_RAD = math.radians(30.0)
+
+
+@dataclasses.dataclass
+class Sample:
+    t: float
+    pose: tuple      # x, y, z, roll, pitch, yaw
+    phase: np.ndarray
+    target: int
+    done: bool
+    chassis_contact: bool
+
+
+class TrajectoryRecorder:
+    """Samples the robot block and gait controller, writes trajectory.csv as it goes."""
+
+    def __init__(self, sim, csv_path=None):
+        self.sim = sim
+        self.samples: list[Sample] = []
+        self._csv = CsvRecorder(csv_path, TRAJECTORY_COLUMNS) if csv_path else None
+
+    def sample(self) -> Sample:
+        sim = self.sim
+        t = sim.simulator.get_context().get_time()
+        X = sim.eval(sim.robot, "X_WB")
+        rpy = RollPitchYaw(X.rotation())
+        p = X.translation()
+        phase = sim.eval(sim.gait, "gait_phase")
+        prog = sim.eval(sim.gait, "path_progress")
+        contact = sim_robot.chassis_in_contact(sim.eval(sim.robot, "contact_results"), sim.handles)
+        s = Sample(t, (p[0], p[1], p[2], rpy.roll_angle(), rpy.pitch_angle(), rpy.yaw_angle()),
+                   phase.copy(), int(prog[1]), bool(prog[2] > 0.5), contact)
+        self.samples.append(s)
+        if self._csv:
+            self._csv.write([t, *s.pose, *phase, s.target])
+        return s
+
+    def fell(self, s: Sample) -> bool:
+        roll, pitch = s.pose[3], s.pose[4]
+        tilt = math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
+        return s.chassis_contact or tilt > FALL_TILT_RAD
+
+    def close(self):
+        if self._csv:
+            self._csv.close()
+
+    def array(self) -> np.ndarray:
+        return np.array([[s.t, *s.pose] for s in self.samples])
+
+
+def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_period: float = 0.02,
+              progress=None, stop_when_done: bool = True, on_sample=None) -> dict:
+    """Advance to ``duration`` (or until the path is done and the robot stood still for one half
+    cycle, or it fell). Returns timing info."""
+    simulator = sim.simulator
+    t = simulator.get_context().get_time()
+    wall0 = time.time()
+    done_since = None
+    fell = False
+    half = sim.gait.config.period / 2
+    while t < duration - 1e-9:
+        t = min(duration, t + sample_period)
+        simulator.AdvanceTo(t)
+        s = recorder.sample()
+        if on_sample:
+            on_sample(s)
+        if progress:
+            progress(t, duration)
+        if recorder.fell(s):
+            fell = True
+            break
+        if stop_when_done and s.done:
+            done_since = t if done_since is None else done_since
+            if t - done_since >= half:
+                break
+        else:
+            done_since = None
+    return {"wall_time_s": time.time() - wall0, "fell": fell, "sim_time_s": t}
+
+
+def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict:
+    """The walk's judgement: distance, speed, end error, heading error, body height, falls."""
+    S = recorder.samples
+    A = recorder.array()
+    nodes = path.as_array()
+    t = A[:, 0]
+    xy = A[:, 1:3]
+    moving = t >= start_delay
+    steps = np.linalg.norm(np.diff(xy[moving], axis=0), axis=1)
+    distance = float(steps.sum())
+    # Walking time: from the start delay to the first sample where the path reads done.
+    t_done = next((s.t for s in S if s.done and s.t > start_delay), t[-1])
+    walk_time = max(t_done - start_delay, 1e-9)
+    final = S[-1]
+    goal = nodes[-1]
+    heading_errors = []
+    for s, v in zip(S[1:], np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.maximum(np.diff(t), 1e-9)):
+        if s.t > start_delay and v > 0.02 and not s.done:
+            heading_errors.append(abs(limit_angle(s.pose[5] - nodes[min(s.target, len(nodes) - 1), 2])))
+    i0 = int(np.searchsorted(t, start_delay))
+    z_nominal = float(A[min(i0, len(A) - 1), 3])
+    z = A[i0:, 3] if i0 < len(A) else A[-1:, 3]
+    return {
+        "distance_m": distance,
+        "mean_speed_mps": distance / walk_time,
+        "final_position_error_m": float(math.hypot(final.pose[0] - goal[0], final.pose[1] - goal[1])),
+        "final_heading_error_rad": float(abs(limit_angle(final.pose[5] - goal[2]))),
+        "max_heading_error_rad": float(max(heading_errors) if heading_errors else 0.0),
+        "min_body_height_m": float(z.min()),
+        "nominal_body_height_m": z_nominal,
+        "max_body_height_deviation_m": float(np.max(np.abs(z - z_nominal))),
+        "path_done": bool(final.done),
+        "path_length_m": path.length(),
+    }
+
+
+def estimate_duration(path, gait_config) -> float:
+    """Enough simulated time to walk ``path`` at full steps, with turns and slack."""
+    nodes = path.as_array()
+    half = gait_config.period / 2
+    dist = path.length()
+    turns = float(np.sum(np.abs([limit_angle(b - a) for a, b in zip(nodes[:-1, 2], nodes[1:, 2])])))
+    halves = dist / gait_config.max_step + turns / gait_config.max_turn
+    return gait_config.start_delay + 1.4 * halves * half + 4 * half + 2.0
+
+
+def run_walk(scenario, config, path, *, path_name: str = "", duration: float | None = None,
+             meshcat=None, out_dir=None, replay=None, progress: bool = True) -> dict:
+    """Build the walking diagram, walk ``path``, write trajectory.csv and top_view.png in
+    ``out_dir`` and return the metrics (issue keys plus extras)."""
+    import pathlib
+
+    from diagrams.simulation import SimulationDiagram
+    from tercap_drake.commands.common import SimProgress
+    from tercap_drake.plots import walk_top_view
+
+    out_dir = pathlib.Path(out_dir) if out_dir else None
+    sim = SimulationDiagram(scenario, config.sim, meshcat=meshcat)
+    sim.add_gait(config.gait)
+    sim.add_fixed_path(path)
+    sim.build()
+    sim.simulator.Initialize()
+    sim.start_recording()
+    duration = duration or estimate_duration(path, config.gait)
+    recorder = TrajectoryRecorder(sim, out_dir / "trajectory.csv" if out_dir else None)
+    bar = SimProgress(duration, f"walk {path_name}") if progress else None
+    try:
+        timing = run_until(sim, duration, recorder=recorder, progress=bar)
+    finally:
+        recorder.close()
+        if bar:
+            bar.close()
+    metrics = {"path": path_name, "scenario": scenario.name, "sim_time_s": timing["sim_time_s"],
+               "wall_time_s": timing["wall_time_s"],
+               "realtime_factor": timing["sim_time_s"] / max(timing["wall_time_s"], 1e-9)}
+    metrics.update(walk_metrics(recorder, path, config.gait.start_delay))
+    metrics["fell"] = timing["fell"]
+    metrics["time_step_s"] = config.sim.time_step
+    metrics["contact_model"] = config.sim.contact.model
+    if out_dir:
+        A = recorder.array()
+        walk_top_view(out_dir / "top_view.png", scenario, path.as_array(), A[:, [1, 2, 6]],
+                      title=f"tercap walk --path {path_name} on {scenario.name}")
+    if replay:
+        sim.save_replay(replay)
+    metrics["_sim"] = sim
+    metrics["_recorder"] = recorder
+    return metrics
