@@ -1,0 +1,132 @@
+"""Tripod gait controller: cycloid, stepping, clamping, the LeafSystem, and closed-loop walks."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+
+from tercap_drake import daisy as d
+from tercap_drake import paths
+from tercap_drake import scenario as scn
+from tercap_drake.gait import (Follower, GaitConfig, TripodGait, TripodGaitController, cycloid,
+                               limit_angle, next_step)
+from tercap_drake.messages import Path
+from tercap_drake.run_config import RunConfig
+from tercap_drake.walking import run_walk
+
+from conftest import FULL
+
+
+def test_cycloid_has_zero_velocity_at_lift_off_and_touch_down():
+    chi0, dchi0, h0, dh0 = cycloid(0.0)
+    chi1, dchi1, h1, dh1 = cycloid(1.0)
+    assert (chi0, h0) == (0.0, 0.0) and chi1 == pytest.approx(1.0) and h1 == pytest.approx(0.0, abs=1e-15)
+    assert dchi0 == 0.0 and dchi1 == pytest.approx(0.0, abs=1e-12)
+    assert dh0 == 0.0 and dh1 == pytest.approx(0.0, abs=1e-12)
+    assert cycloid(0.5)[2] == pytest.approx(1.0)  # apex at the clearance
+    s = np.linspace(0, 1, 101)
+    assert np.all(np.diff([cycloid(x)[0] for x in s]) >= 0)  # the foot never moves backwards
+
+
+def test_swing_points_follow_eq_15():
+    assert GaitConfig().swing_points == 180               # T / (2 dt) with T = 1.5, dt = 1/240
+    assert GaitConfig(period=1.0, dt=1 / 240).swing_points == 120
+    assert limit_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+
+
+def test_half_cycle_moves_stance_feet_opposite_to_the_body_and_lands_swing_feet():
+    core = TripodGait(GaitConfig())
+    plan = core.plan(0, core.neutral, [0.1, 0.0], 0.0)
+    p0, _ = core.feet(plan, 0.0)
+    p1, _ = core.feet(plan, 1.0)
+    stance = list(d.TRIPODS[1])
+    np.testing.assert_allclose(p1[stance] - p0[stance], [[-0.1, 0, 0]] * 3, atol=1e-12)
+    np.testing.assert_allclose(p1[list(d.TRIPODS[0])], plan.p_touchdown[list(d.TRIPODS[0])])
+    mid, _ = core.feet(plan, 0.5)
+    assert np.all(mid[list(d.TRIPODS[0]), 2] == pytest.approx(core.neutral[0, 2] + 0.06))
+
+
+def test_unreachable_step_requests_are_clamped_not_crashes():
+    core = TripodGait(GaitConfig(max_step=5.0, max_turn=5.0))
+    plan = core.plan(0, core.neutral, [3.0, 2.0], 4.0)  # far outside what the legs can do
+    assert core.reachable(plan)
+    assert np.linalg.norm(plan.step_B) < 3.0 and abs(plan.turn) < 4.0
+    for s in np.linspace(0, 1, 11):
+        p, dp = core.feet(plan, s)
+        q, v = core.joints(p, dp)
+        assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+    default = TripodGait(GaitConfig()).plan(0, core.neutral, [3.0, 0.0], 0.0)
+    assert np.linalg.norm(default.step_B) == pytest.approx(GaitConfig().max_step)
+
+
+def test_follower_steps_toward_nodes_and_passes_intermediate_ones():
+    cfg = GaitConfig()
+    path = Path.from_array([[0, 0, 0], [0.1, 0, 0], [1.0, 0, 0]], id=1)
+    f = Follower(path, 0, False)
+    step, turn = next_step(f, (0.0, 0.0, 0.0), cfg)
+    assert step[0] == pytest.approx(cfg.max_step) and turn == 0.0  # slid past the 0.1 m node
+    step, turn = next_step(f, (0.9, 0.0, math.pi / 2), cfg)      # heading +90 deg: error is -y in B
+    assert step[1] == pytest.approx(-0.1) and turn == pytest.approx(-math.pi / 2)
+    next_step(f, (1.0, 0.0, 0.0), cfg)
+    assert f.done
+
+
+def test_leaf_system_alternates_tripods_and_outputs_joint_targets():
+    cfg = GaitConfig(start_delay=0.0)
+    ctrl = TripodGaitController(cfg)
+    sim = Simulator(ctrl)
+    ctx = sim.get_mutable_context()
+    ctrl.GetInputPort("path").FixValue(ctx, Path.from_array([[0, 0, 0], [2.0, 0, 0]], id=5))
+    ctrl.GetInputPort("X_MB").FixValue(ctx, RigidTransform())
+    sim.Initialize()
+    swinging = []
+    for t in np.arange(0.1, 1.5, 0.1):
+        sim.AdvanceTo(t)
+        phase = ctrl.GetOutputPort("gait_phase").Eval(ctx)
+        swinging.append(tuple(np.flatnonzero(phase)))
+        xd = ctrl.GetOutputPort("desired_state").Eval(ctx)
+        assert xd.shape == (36,) and np.all(np.isfinite(xd))
+        assert np.all(np.abs(xd[18:]) <= d.VELOCITY_LIMITS + 1e-12)
+    assert swinging[0] == d.TRIPODS[0] and swinging[-1] == d.TRIPODS[1]
+    assert ctrl.GetOutputPort("path_progress").Eval(ctx)[0] == 5
+
+
+# ---------------------------------------------------------------- closed loop (physics)
+
+def _walk(scenario, path_name, tmp_path, **kw):
+    sc = scn.load_scenario(scenario)
+    path = paths.make_path(path_name, sc, **kw)
+    m = run_walk(sc, RunConfig(), path, path_name=path_name, out_dir=tmp_path, progress=False)
+    assert (tmp_path / "trajectory.csv").is_file() and (tmp_path / "top_view.png").is_file()
+    return m
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["flat_floor", "mattress"])
+def test_walks_straight(scenario, tmp_path):
+    length = 2.0 if FULL else 0.6
+    m = _walk(scenario, "straight", tmp_path, length=length)
+    assert not m["fell"]
+    assert m["final_position_error_m"] <= 0.1
+    assert m["mean_speed_mps"] >= 0.05
+    assert m["max_body_height_deviation_m"] <= 0.03
+    assert m["max_heading_error_rad"] < 0.1
+
+
+@pytest.mark.slow
+def test_turns_in_place(tmp_path):
+    angle = math.pi / 2 if FULL else math.pi / 4
+    m = _walk("mattress", "turn", tmp_path, angle=angle)
+    assert not m["fell"]
+    assert m["final_heading_error_rad"] <= 0.1
+    assert m["final_position_error_m"] <= 0.1
+
+
+@pytest.mark.slow
+def test_square_closes(tmp_path):
+    side = 1.0 if FULL else 0.3
+    m = _walk("flat_floor", "square", tmp_path, side=side)
+    assert not m["fell"]
+    assert m["final_position_error_m"] <= 0.2
