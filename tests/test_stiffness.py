@@ -1,0 +1,219 @@
+"""Stiffness extractor: eq. 8 displacement, checks 1-4, regression gates, eq. 9, scale file, systems."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from tercap_drake import stiffness
+from tercap_drake.config import ConfigError, load_typed
+from tercap_drake.efsm import EndEffectorStateMachine
+from tercap_drake.messages import FootfallSequence, Phase, frozen_array, newer_than
+from tercap_drake.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor,
+                                    StiffnessExtractorConfig, displacement, extract, fit_stiffness,
+                                    fit_window, load_stiffness_scale, resolve_stiffness_scale,
+                                    save_stiffness_scale, scale_from_measurements)
+from test_efsm import _zoh, tripod_pattern
+
+DT = 1.0 / 250.0
+CFG = StiffnessExtractorConfig(scale_file="")
+
+
+def spring_sequence(K=2300.0, *, peak_force=70.0, n_lnd=50, n_was=250, peak_at=100, noise=2.0,
+                    leg=1, seed=0, R=(1.0, 2.0, 0.025), id=1, t0=3.0):
+    """A footfall on a linear spring: the load rises to its peak ``peak_at`` samples into WAS,
+    then eases off by 15 %; F = K dz + noise, z = R_z - dz."""
+    n = n_lnd + n_was
+    k = np.arange(n)
+    rise = n_lnd + peak_at
+    load = np.where(k <= rise, 0.5 - 0.5 * np.cos(np.pi * np.minimum(k, rise) / rise),
+                    1.0 - 0.15 * (k - rise) / max(n - rise, 1))
+    dz = peak_force / K * load
+    fz = K * dz + np.random.default_rng(seed).normal(0.0, noise, n)
+    phase = np.where(k < n_lnd, Phase.LND, Phase.WAS)
+    return FootfallSequence(id=id, leg=leg, sequence=id, R=R, t=frozen_array(t0 + k * DT),
+                            z=frozen_array(R[2] - dz), fz=frozen_array(fz), phase=frozen_array(phase, int))
+
+
+def modified(seq, **arrays):
+    fields = {f: getattr(seq, f) for f in ("id", "leg", "sequence", "R", "t", "z", "fz", "phase")}
+    fields.update({k: frozen_array(v, int if k == "phase" else float) for k, v in arrays.items()})
+    return FootfallSequence(**fields)
+
+
+@pytest.mark.parametrize("K, leg", [(1500.0, 0), (2300.0, 3), (6000.0, 5), (15000.0, 2)])
+def test_linear_spring_recovers_K_and_scores_eq9(K, leg):
+    seq = spring_sequence(K, leg=leg, noise=2.0, seed=leg)
+    np.testing.assert_allclose(displacement(seq), seq.R[2] - seq.z)
+    m = extract(seq, CFG)
+    assert m.accepted and not m.rigid and m.reject_reason == ""
+    assert m.K == pytest.approx(K, rel=0.03)
+    assert m.rho == pytest.approx(min(THESIS_T_K[leg] / m.K, 1.0))
+    assert (m.x, m.y, m.leg, m.sequence, m.id) == (1.0, 2.0, leg, 1, 1)
+    assert m.time == pytest.approx(3.0) and m.mse < 85 and m.rse < 35
+    assert extract(seq, CFG, t_k=[K] * 6, id=9).rho == pytest.approx(min(K / m.K, 1.0)) and \
+        extract(seq, CFG, id=9).id == 9
+
+
+def test_fit_window_ends_at_the_was_peak_and_fit_statistics():
+    seq = spring_sequence(noise=0.0)
+    w = fit_window(seq)
+    assert w.stop == 50 + 100 + 1
+    K, b, rse, mse = fit_stiffness([0.0, 1.0, 2.0, 3.0], [1.0, 3.0, 5.0, 8.0])
+    resid = np.array([1.0, 3.0, 5.0, 8.0]) - (K * np.arange(4) + b)
+    assert K == pytest.approx(2.3) and mse == pytest.approx(np.sum(resid ** 2) / 4)
+    assert rse == pytest.approx(math.sqrt(np.sum(resid ** 2) / 2))
+
+
+def test_floor_is_rigid_with_rho_zero():
+    seq = spring_sequence(70.0 / 0.0008, noise=3.0)  # sinks 0.8 mm under the peak load
+    m = extract(seq, CFG)
+    assert m.accepted and m.rigid and m.rho == 0.0 and math.isnan(m.K) and m.reject_reason == ""
+    # A mattress with an abrupt GRF is still rigid-checked first (Check 3 precedes Check 4).
+    assert extract(modified(seq, fz=np.where(np.arange(300) > 60, 70.0, 0.0)), CFG).rigid
+
+
+def test_check1_incomplete():
+    seq = spring_sequence()
+    assert extract(modified(seq, phase=np.full(300, Phase.LND)), CFG).reject_reason == "incomplete"
+    assert extract(modified(seq, phase=[Phase.LND] * 2 + [Phase.WAS] * 298), CFG).reject_reason == "incomplete"
+    empty = modified(seq, t=[], z=[], fz=[], phase=[])
+    m = extract(empty, CFG)
+    assert m.reject_reason == "incomplete" and not m.accepted and math.isnan(m.time) and math.isnan(m.rho)
+
+
+def test_check2_excessive_duration():
+    seq = spring_sequence(n_was=600, peak_at=300)  # 650 samples at 4 ms: 2.6 s
+    assert extract(seq, CFG).reject_reason == "excessive_duration"
+    assert extract(seq, StiffnessExtractorConfig(scale_file="", max_duration=3.0)).accepted
+
+
+def test_check4_discontinuities():
+    seq = spring_sequence()
+    keep = np.r_[0:120, 130:300]  # ten samples (40 ms) lost
+    gap = modified(seq, t=seq.t[keep], z=seq.z[keep], fz=seq.fz[keep], phase=seq.phase[keep])
+    assert extract(gap, CFG).reject_reason == "discontinuity"
+    fz = seq.fz.copy()
+    fz[80] += 60.0
+    assert extract(modified(seq, fz=fz), CFG).reject_reason == "discontinuity"
+    z = seq.z.copy()
+    z[90:] -= 0.012
+    assert extract(modified(seq, z=z), CFG).reject_reason == "discontinuity"
+    bad = seq.fz.copy()
+    bad[5] = np.nan
+    assert extract(modified(seq, fz=bad), CFG).reject_reason == "non_finite_samples"
+
+
+def test_rse_and_mse_gates():
+    # White GRF noise this large also trips Check 4 (sample-to-sample jumps): loosen it here.
+    assert extract(spring_sequence(noise=15.0), CFG).reject_reason == "discontinuity"
+    loose = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9)
+    assert extract(spring_sequence(noise=15.0), loose).reject_reason == "mse"  # RSE ~15, MSE ~225
+    assert extract(spring_sequence(noise=60.0), loose).reject_reason == "rse"
+    looser = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, max_mse=1e4)
+    assert extract(spring_sequence(noise=15.0), looser).accepted
+
+
+def test_bad_fits_are_rejected_with_a_reason(monkeypatch):
+    seq = spring_sequence(noise=0.5)
+    falling = modified(seq, fz=80.0 - seq.fz)  # GRF decreasing with displacement
+    m = extract(falling, StiffnessExtractorConfig(scale_file="", max_force_jump=1e9))
+    assert m.reject_reason == "negative_stiffness" and m.K < 0 and not m.accepted
+    early = spring_sequence(n_lnd=3, peak_at=0)
+    jumpy = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, max_displacement_jump=1.0)
+    assert extract(early, jumpy).reject_reason == "short_fit_window"
+    flat = modified(seq, z=np.where(np.arange(300) < 160, seq.R[2], seq.R[2] - 0.006),
+                    fz=np.where(np.arange(300) == 150, 75.0, 60.0))
+    assert extract(flat, jumpy).reject_reason == "degenerate_fit"
+    monkeypatch.setattr(stiffness, "fit_stiffness", lambda dz, fz: (math.nan, 0.0, 1.0, 1.0))
+    assert extract(seq, CFG).reject_reason == "non_finite_stiffness"
+    assert set(stiffness.REJECT_REASONS) >= {"incomplete", "excessive_duration", "discontinuity", "rse",
+                                             "mse", "negative_stiffness", "non_finite_stiffness"}
+
+
+def test_scale_file_round_trip_and_resolution(tmp_path, monkeypatch):
+    stats = [LegScaleStats(2000.0 + i, 400.0, 116.0, 2705.0, 180 - i) for i in range(5)] + [LegScaleStats()]
+    p = save_stiffness_scale(tmp_path / "models" / "scale.yaml", [2100.0] * 6, stats, source="unit test")
+    s = load_stiffness_scale(p)
+    assert s.t_k == [2100.0] * 6 and s.source == "unit test" and s.per_leg[1].count == 179
+    assert math.isnan(s.per_leg[5].mean)
+    assert resolve_stiffness_scale(StiffnessExtractorConfig(scale_file=str(p))) == ([2100.0] * 6, str(p))
+    assert resolve_stiffness_scale(StiffnessExtractorConfig(scale_file="", t_k=[1.0] * 6))[0] == [1.0] * 6
+    monkeypatch.setattr(stiffness, "DEFAULT_SCALE_FILE", tmp_path / "absent.yaml")
+    assert resolve_stiffness_scale(StiffnessExtractorConfig()) == (THESIS_T_K, "config")
+    monkeypatch.setattr(stiffness, "DEFAULT_SCALE_FILE", p)
+    assert resolve_stiffness_scale(StiffnessExtractorConfig())[0] == [2100.0] * 6
+    (tmp_path / "bad.yaml").write_text("t_k: [1, 2, 3]\n")
+    with pytest.raises(ConfigError):
+        load_stiffness_scale(tmp_path / "bad.yaml")
+    with pytest.raises(ConfigError):
+        resolve_stiffness_scale(StiffnessExtractorConfig(scale_file=str(tmp_path / "missing.yaml")))
+    with pytest.raises(ValueError):
+        save_stiffness_scale(tmp_path / "x.yaml", [0.0] * 6)
+    c = load_typed(StiffnessExtractorConfig, text="max_rse: 30\nscale_file: ''\n")
+    assert c.max_rse == 30.0 and c.t_k == THESIS_T_K
+
+
+def test_scale_from_measurements():
+    ms = [extract(spring_sequence(K, leg=leg, seed=int(K)), CFG)
+          for leg in range(6) for K in (2000.0, 2400.0)]
+    ms.append(extract(spring_sequence(1e5), CFG))  # rigid: not part of the scale
+    t_k, stats = scale_from_measurements(ms)
+    assert t_k == pytest.approx([2200.0] * 6, rel=0.03) and all(s.count == 2 for s in stats)
+    with pytest.raises(ValueError, match=r"legs \[5\]"):
+        scale_from_measurements(ms[:10])
+
+
+def test_extractor_system_handles_each_sequence_once():
+    ex = StiffnessExtractor(CFG)
+    assert ex.t_k == THESIS_T_K and ex.scale_source == "config"
+    ctx = ex.CreateDefaultContext()
+    seqs = tuple(spring_sequence(2300.0, leg=i % 6, id=i + 1, seed=i) for i in range(5))
+    ex.GetInputPort("footfall_sequences").FixValue(ctx, seqs[:3])
+    sim = Simulator(ex, ctx)
+    sim.AdvanceTo(0.05)
+    out = ex.GetOutputPort("foothold_measurements").Eval(ctx)
+    assert [(m.id, m.leg) for m in out] == [(1, 0), (2, 1), (3, 2)]
+    ex.GetInputPort("footfall_sequences").FixValue(ctx, seqs[1:])  # an outbox that moved on
+    sim.AdvanceTo(0.1)
+    out = ex.GetOutputPort("foothold_measurements").Eval(ctx)
+    assert [(m.id, m.leg) for m in out] == [(1, 0), (2, 1), (3, 2), (4, 3), (5, 4)]
+    assert all(m.accepted and m.K == pytest.approx(2300.0, rel=0.05) for m in out)
+
+
+def test_efsm_to_extractor_on_soft_and_stiff_legs():
+    """EFSM + extractor on a synthetic gait: legs 0-2 on a 2300 N/m spring, 3-5 on 40 kN/m."""
+    C = tripod_pattern(6, 300, 40, [0, 10, 5, 20, 15, 30], [5, 0, 10, 0, 15, 5])  # 1.36 s halves
+    T = len(C)
+    K = np.array([2300.0, 2300.0, 2300.0, 4e4, 4e4, 4e4])
+    since = np.zeros((T, 6))
+    for i in range(6):
+        run = 0
+        for k in range(T):
+            run = run + 1 if C[k, i] else 0
+            since[k, i] = run - 1 if C[k, i] else -1
+    load = np.where(since >= 0, 70.0 * np.minimum(1.0, since / 150.0), 0.0)
+    p = np.zeros((T, 18))
+    F = np.zeros((T, 18))
+    p[:, 2::3] = np.where(since >= 0, 0.025 - load / K, 0.06)
+    F[:, 2::3] = load + np.random.default_rng(1).normal(0, 1.0, (T, 6))
+    b = DiagramBuilder()
+    efsm = b.AddSystem(EndEffectorStateMachine())
+    ex = b.AddSystem(StiffnessExtractor(CFG))
+    for name, values in (("contact", C.astype(float)), ("p_MF", p), ("F_B", F)):
+        b.Connect(b.AddSystem(_zoh(values, DT)).get_output_port(), efsm.GetInputPort(name))
+    b.Connect(efsm.GetOutputPort("footfall_sequences"), ex.GetInputPort("footfall_sequences"))
+    diagram = b.Build()
+    sim = Simulator(diagram)
+    sim.AdvanceTo((T - 2) * DT)
+    ms = newer_than(ex.GetOutputPort("foothold_measurements").Eval(ex.GetMyContextFromRoot(sim.get_context())), 0)
+    later = [m for m in ms if m.time > 0.5]  # the first, cut-short stance at t = 0 is rejected
+    assert {m.reject_reason for m in ms if m.time < 0.5} == {"incomplete"}
+    assert len(later) >= 12 and all(m.accepted for m in later)
+    for m in later:
+        if m.leg < 3:
+            assert not m.rigid and m.K == pytest.approx(2300.0, rel=0.05)
+        else:
+            assert m.rigid and m.rho == 0.0
