@@ -17,7 +17,7 @@ updates the grid mean (``+ V_new^T beta_new``) and latent variance (``- sum V_ne
 rank-k update. The new rows of ``V`` are the posterior cross-covariance between the new points
 and the grid (scaled by ``L22^-1``), which decays with distance like the kernel: it is computed
 only for cells within ``cutoff_radius`` of a new point, the radius where the prior kernel falls
-below ``cutoff_tol`` (1e-13 by default: 2.94 m for the thesis kernel) and exactly zero beyond.
+below ``cutoff_tol`` (1e-12 by default: 2.87 m for the thesis kernel), and is zero beyond.
 ``tests/test_gp_map.py`` measures the resulting error in mean and std against the dense
 computation and scikit-learn (< 1e-9); ``cutoff_tol = 0`` disables the cut-off. Storage is
 band-major (bands of grid rows, x-major inside a band) so that a window is one contiguous
@@ -56,11 +56,28 @@ import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.linalg.lapack import dtrtrs
 from sklearn.gaussian_process.kernels import Kernel, Matern, WhiteKernel
+from threadpoolctl import ThreadpoolController
 
 from tercap_drake.messages import FootholdMeasurement, StiffnessMap
 
 THESIS_LENGTH_SCALE = 0.16
 THESIS_NOISE = 0.18
+_BLAS = ThreadpoolController()
+
+
+def _blas_limit(threads):
+    """Context limiting BLAS threads (None: leave them). The updates are rank-k products that
+    stream memory; multi-threaded OpenBLAS busy-waits and is erratic on a shared machine."""
+    return _BLAS.limit(limits=threads, user_api="blas")
+
+
+def _limited(method):
+    """Run a GpField method under the field's BLAS thread limit."""
+    def wrapper(self, *args, **kw):
+        with _blas_limit(self.blas_threads):
+            return method(self, *args, **kw)
+    wrapper.__name__, wrapper.__doc__ = method.__name__, method.__doc__
+    return wrapper
 
 
 @dataclasses.dataclass
@@ -74,7 +91,7 @@ class GpMapConfig:
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
     rate_hz: float = 250.0                     # mapper update rate
     latency: float = 0.0                       # heap: apply observations with time <= now - latency
-    cutoff_tol: float = 1e-13                  # kernel cut-off (relative); 0 = dense, no cut-off
+    cutoff_tol: float = 1e-12                  # kernel cut-off (relative); 0 = dense, no cut-off
     std_includes_noise: bool = False           # report predictive std of an observation instead
     num_legs: int = 6
 
@@ -113,13 +130,14 @@ class GpField:
     """One exact incremental GP on a rectilinear grid (``x``: nx centres, ``y``: ny centres)."""
 
     def __init__(self, kernel: Kernel, noise: float, x, y, prior_mean: float = 0.0,
-                 cutoff_tol: float = 1e-13, alpha: float = 1e-10, capacity: int = 256,
-                 band_rows: int = 6):
+                 cutoff_tol: float = 1e-12, alpha: float = 1e-10, capacity: int = 256,
+                 band_rows: int = 6, blas_threads: int | None = 1):
         if not noise > 0:
             raise ValueError(f"noise variance must be positive, got {noise}")
         self.kernel = kernel
         self.noise = float(noise)
         self.alpha = float(alpha)
+        self.blas_threads = blas_threads
         self.prior_mean = float(prior_mean)
         self.grid_x = np.asarray(x, float)
         self.grid_y = np.asarray(y, float)
@@ -184,6 +202,7 @@ class GpField:
         return segs
 
     # ------------------------------------------------------------------ updates
+    @_limited
     def add(self, X_new, y_new) -> None:
         """Condition on observations ``y_new`` (k,) at ``X_new`` (k, 2); exact rank-k update."""
         Xn = np.atleast_2d(np.asarray(X_new, float))
@@ -300,6 +319,7 @@ class GpField:
     def prior_var_grid(self) -> np.ndarray:
         return self._to_grid(self._prior_var)
 
+    @_limited
     def posterior_cross_covariance(self, A, B=None) -> np.ndarray:
         """k(A,B) - k(A,X)(K + sigma_n^2 I)^-1 k(X,B) (latent f); B defaults to A."""
         A = np.atleast_2d(np.asarray(A, float))
@@ -312,6 +332,7 @@ class GpField:
         VB = VA if same else self.solve_L(self.kernel(self._X[:self.n], B))
         return kab - VA.T @ VB
 
+    @_limited
     def predict(self, A, return_std: bool = False, include_noise: bool = False):
         """Posterior mean (and latent std, or predictive with include_noise) at points A."""
         A = np.atleast_2d(np.asarray(A, float))
