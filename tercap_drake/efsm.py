@@ -11,7 +11,7 @@ is the other tripod; rows are checked top to bottom)::
 
     state  condition                         next  action
     SWG    B[i] = 1                          LND   S_i += 1, latch R_i = p_MF,i, start recording  (T4)
-    SWG    B[i] = 0                          SWG   -
+    SWG    B[i] = 0                          SWG   (the foot is seen in the air: clear an unseen mark)
     LND    B[i] = 0                          SWG   end the recording: cut short, no WAS     (recovery)
     LND    sum(B[opp]) = 0                   WAS   record                                          (T4)
     LND    otherwise                         LND   record
@@ -19,7 +19,7 @@ is the other tripod; rows are checked top to bottom)::
     WAS    sum(B) = 6                        TKO   end the recording, emit it                      (T4)
     WAS    otherwise                         WAS   record
     TKO    B[i] = 0                          SWG   -                                               (T4)
-    TKO    sum(B[opp]) = 0                   SWG   - (swing and landing were missed)        (recovery)
+    TKO    sum(B[opp]) = 0                   SWG   mark the next touch-down unseen          (recovery)
     TKO    otherwise                         TKO   -
 
 Recovery edges (thesis 5.3.7: the machine must right itself within the next cycle):
@@ -30,12 +30,14 @@ Recovery edges (thesis 5.3.7: the machine must right itself within the next cycl
   exactly once, which keeps the accounting honest - and, having no WAS samples, it is rejected
   by the extractor's Check 1 (incomplete sequence).
 * WAS, contact lost: the other tripod's landing was not seen as six contacts (a missed or late
-  contact), so WAS->TKO never fired. The recording holds LND and WAS data up to lift-off, i.e.
+  contact, or a gait without double support), so WAS->TKO never fired. The recording holds LND and WAS data up to lift-off, i.e.
   the whole window the regression needs, and is emitted as usual.
 * TKO with the other tripod all in the air while this foot is down: this leg must already carry
   the robot again, so its lift-off and landing were missed. It goes to SWG and, the foot being
-  down, lands again on the next tick; that late sequence has at most one LND sample and no true
-  touch-down, so Check 1 (minimum LND samples) rejects it.
+  down, lands again on the next tick. That touch-down was not observed (R is latched late, the
+  foot has already sunk), so the sequence records no LND samples - the landing phase is unknown -
+  and Check 1 (both LND and WAS present) rejects it. Should the foot be seen in the air first
+  (SWG with B[i] = 0), the next landing is a real one and is recorded normally.
 
 Why nothing is stuck: SWG leaves on any contact; LND and WAS leave whenever the foot lifts; TKO
 leaves when the foot lifts or when the other tripod is in the air. In a clean alternating
@@ -49,6 +51,7 @@ messages are frozen. The leg phases live in discrete state and drive the ``phase
 """
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -79,16 +82,22 @@ def opposite_legs(tripods=TRIPODS) -> tuple[tuple[int, ...], ...]:
 _OPPOSITE = opposite_legs()
 
 
-def efsm_step(phase, contact, opposite=_OPPOSITE):
-    """One tick for all six legs (table in the module docstring).
+class EfsmStep(NamedTuple):
+    """What one tick did: the new phases (int array), the legs that touched down (SWG->LND:
+    start a sequence), the legs whose recording ended (WAS->TKO, or a recovery edge out of LND
+    or WAS) and the legs that took the TKO recovery edge (their swing and landing were missed)."""
+    phase: np.ndarray
+    landed: tuple
+    ended: tuple
+    missed: tuple
 
-    Returns ``(new_phase, landed, ended)``: the new phases (int array), the legs that touched
-    down (SWG->LND: start a sequence) and the legs whose recording ended (WAS->TKO, or a
-    recovery edge out of LND/WAS)."""
+
+def efsm_step(phase, contact, opposite=_OPPOSITE) -> EfsmStep:
+    """One tick for all six legs (table in the module docstring)."""
     c = [bool(x > 0.5) for x in contact]
     all_down = all(c)
     new = [int(p) for p in phase]
-    landed, ended = [], []
+    landed, ended, missed = [], [], []
     for i, p in enumerate(new):
         opp_up = not any(c[j] for j in opposite[i])
         if p == SWG:
@@ -109,11 +118,14 @@ def efsm_step(phase, contact, opposite=_OPPOSITE):
                 new[i] = TKO
                 ended.append(i)
         elif p == TKO:
-            if not c[i] or opp_up:
+            if not c[i]:
                 new[i] = SWG
+            elif opp_up:
+                new[i] = SWG
+                missed.append(i)
         else:
             raise ValueError(f"leg {i}: {p} is not a Phase value")
-    return np.array(new, dtype=int), tuple(landed), tuple(ended)
+    return EfsmStep(np.array(new, dtype=int), tuple(landed), tuple(ended), tuple(missed))
 
 
 class _Node:
@@ -129,7 +141,9 @@ class _Node:
 
 class FootfallRecorder:
     """Per-leg recordings of the open footfall sequences, the sequence counters S_i, the
-    latched footfall locations R_i and the message id counter (ids start at 1).
+    latched footfall locations R_i and the message id counter (ids start at 1). A leg marked
+    as having an unseen touch-down (:meth:`mark_unseen_touchdown`) records no LND samples in
+    its next sequence.
 
     Mutable, but cheap to copy: each leg's recording is a chain of immutable nodes."""
 
@@ -140,15 +154,21 @@ class FootfallRecorder:
         self.R = [(np.nan, np.nan, np.nan)] * NUM_LEGS
         self._head = [None] * NUM_LEGS
         self._open = [False] * NUM_LEGS
+        # The next touch-down will not have been observed: true until a foot is seen in the air,
+        # so a robot that starts standing does not pass its first stance off as a landing.
+        self._unseen = [True] * NUM_LEGS
+        self._skip_lnd = [False] * NUM_LEGS  # the open sequence began at an unseen touch-down
 
     def __deepcopy__(self, memo):
         other = FootfallRecorder.__new__(FootfallRecorder)
         other.max_samples, other.next_id = self.max_samples, self.next_id
         other.sequence, other.R = list(self.sequence), list(self.R)
         other._head, other._open = list(self._head), list(self._open)
+        other._unseen, other._skip_lnd = list(self._unseen), list(self._skip_lnd)
         return other
 
-    __copy__ = lambda self: self.__deepcopy__(None)
+    def __copy__(self):
+        return self.__deepcopy__(None)
 
     def is_open(self, leg: int) -> bool:
         return self._open[leg]
@@ -157,15 +177,19 @@ class FootfallRecorder:
         h = self._head[leg]
         return 0 if h is None else h.n
 
+    def mark_unseen_touchdown(self, leg: int, unseen: bool = True) -> None:
+        self._unseen[leg] = unseen
+
     def start(self, leg: int, R) -> None:
         """Touch-down: S_i += 1, latch R_i, open an empty recording (an unfinished one is dropped)."""
         self.sequence[leg] += 1
         self.R[leg] = tuple(float(x) for x in R)
         self._head[leg] = None
         self._open[leg] = True
+        self._skip_lnd[leg], self._unseen[leg] = self._unseen[leg], False
 
     def append(self, leg: int, t: float, z: float, fz: float, phase: int) -> None:
-        if not self._open[leg]:
+        if not self._open[leg] or (phase == LND and self._skip_lnd[leg]):
             return
         h = self._head[leg]
         if h is None:
@@ -199,8 +223,13 @@ def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
               opposite=_OPPOSITE):
     """Step the phases and record: returns ``(new_phase, finished sequences)``; mutates
     ``recorder``. ``p_MF`` and ``F_B`` are 18-vectors (6x3 leg-major)."""
-    new, landed, ended = efsm_step(phase, contact, opposite)
+    new, landed, ended, missed = efsm_step(phase, contact, opposite)
     finished = [m for m in (recorder.finish(i) for i in ended) if m is not None]
+    for i in range(NUM_LEGS):
+        if i in missed:
+            recorder.mark_unseen_touchdown(i)
+        elif new[i] == SWG and not contact[i] > 0.5:  # seen in the air: the next landing is real
+            recorder.mark_unseen_touchdown(i, False)
     for i in landed:
         recorder.start(i, p_MF[3 * i:3 * i + 3])
     for i in range(NUM_LEGS):

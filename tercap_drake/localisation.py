@@ -258,7 +258,12 @@ class LegOdometry(LeafSystem):
     Inputs ``q`` (18), ``body_orientation`` (4, w x y z of B in a gravity-aligned frame),
     ``contact`` (6, 0/1); output ``X_MB`` (RigidTransform, from state). A foot counts as stance
     when it is in contact at both the previous and the current sample. The first update (at
-    initialisation) latches the yaw offset so that the initial heading is ``initial_yaw``."""
+    initialisation) latches the yaw offset so that the initial heading is ``initial_yaw``.
+
+    Caveat for stiffness mapping: the no-slip assumption also means no *sinking*. While one
+    tripod carries the robot its feet are held fixed in M by construction, so p_MF computed from
+    this X_MB shows (almost) no displacement into soft ground: use it for x, y and heading, and
+    the camera chain (or the simulator's truth) for the heights the stiffness extractor needs."""
 
     def __init__(self, config: LegOdometryConfig = LegOdometryConfig()):
         super().__init__()

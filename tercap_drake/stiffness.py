@@ -6,11 +6,16 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    (eq. 8; positive as the foot sinks);
 2. pre-regression checks (5.4.2), in the thesis' order:
 
-   * Check 1, ``incomplete``: fewer than ``min_lnd_samples`` LND or ``min_was_samples`` WAS
-     samples (a missed transition; the EFSM's recovery edges emit such cut-short sequences);
-   * Check 2, ``excessive_duration``: LND + WAS lasted longer than ``max_duration``. LND + WAS
-     spans about half a gait cycle (touch-down to the other tripod's touch-down), 1.5 s in the
-     thesis, so the default limit is 1.5 x 1.5 s = 2.25 s;
+   * Check 1, ``incomplete``: no LND or no WAS samples (fewer than ``min_lnd_samples`` /
+     ``min_was_samples``, 1 each as in the thesis): a missed transition. The EFSM's recovery
+     edges emit such sequences (cut short in LND, or begun at an unseen touch-down, which
+     records no LND samples). One LND sample is enough because a gait without double support
+     leaves LND after a tick or two; ``min_fit_samples`` guards the regression itself;
+   * Check 2, ``excessive_duration``: LND + WAS lasted longer than ``max_duration_factor`` x
+     ``half_cycle``. LND + WAS spans about half a gait cycle (touch-down to the other tripod's
+     touch-down). The thesis' half cycle is 1.5 s; the project's gait (``GaitConfig.period``
+     1.5 s for the full cycle) has 0.75 s, the default here: set ``half_cycle`` to
+     ``period / 2 + double_support`` of the gait actually run. Limit: 1.5 x 0.75 s = 1.125 s;
    * Check 3, rigid surface: the extension ``max(dz) - min(dz)`` over the sequence is below
      ``rigid_extension`` (4 mm: a foot sinks < 2 mm into floor or planks and centimetres into a
      mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression;
@@ -49,8 +54,8 @@ THESIS_T_K = [2075.0, 2322.0, 2457.0, 2646.0, 2272.0, 2303.0]  # Table 5 means, 
 DEFAULT_SCALE_FILE = MODELS_DIR / "stiffness_scale.yaml"
 
 REJECT_REASONS = {
-    "incomplete": "Check 1: too few LND or WAS samples (a missed EFSM transition)",
-    "excessive_duration": "Check 2: the sequence lasted longer than max_duration",
+    "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
+    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle",
     "non_finite_samples": "the sequence holds NaN or infinite heights or forces",
     "discontinuity": "Check 4: a time gap or a jump in GRF or displacement",
     "short_fit_window": "fewer than min_fit_samples from touch-down to the WAS peak GRF",
@@ -71,10 +76,11 @@ class StiffnessExtractorConfig:
     t_k: list[float] = dataclasses.field(default_factory=lambda: list(THESIS_T_K))
     scale_file: str = "auto"
     rate_hz: float = 50.0
-    min_lnd_samples: int = 3
-    min_was_samples: int = 3
+    min_lnd_samples: int = 1
+    min_was_samples: int = 1
     min_fit_samples: int = 8
-    max_duration: float = 2.25
+    half_cycle: float = 0.75
+    max_duration_factor: float = 1.5
     rigid_extension: float = 0.004
     max_time_gap: float = 0.02
     max_force_jump: float = 40.0
@@ -193,11 +199,11 @@ def _measurement(seq, id, *, K=math.nan, rse=math.nan, mse=math.nan, rho=math.na
 def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig):
     """Checks 1, 2 and 4 (Check 3, rigid, is decided by the caller between 2 and 4)."""
     phase = np.asarray(seq.phase)
-    if (int(np.sum(phase == Phase.LND)) < c.min_lnd_samples
-            or int(np.sum(phase == Phase.WAS)) < c.min_was_samples
+    if (int(np.sum(phase == Phase.LND)) < max(c.min_lnd_samples, 1)
+            or int(np.sum(phase == Phase.WAS)) < max(c.min_was_samples, 1)
             or not len(seq.t) == len(seq.z) == len(seq.fz) == len(phase)):
         return "incomplete"
-    if float(seq.t[-1] - seq.t[0]) > c.max_duration:
+    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * c.half_cycle:
         return "excessive_duration"
     if not (np.all(np.isfinite(dz)) and np.all(np.isfinite(seq.fz)) and np.all(np.isfinite(seq.t))):
         return "non_finite_samples"

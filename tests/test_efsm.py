@@ -67,21 +67,22 @@ def test_table4_edges_and_recovery_edges():
     A = np.isin(range(6), TRIPODS[0]).astype(float)
     ones, zeros = np.ones(6), np.zeros(6)
     # SWG -> LND on contact, stays otherwise.
-    ph, landed, ended = efsm_step([SWG] * 6, A)
-    assert ph.tolist() == [LND, SWG, SWG, LND, LND, SWG] and landed == (0, 3, 4) and ended == ()
+    ph, landed, ended, missed = efsm_step([SWG] * 6, A)
+    assert ph.tolist() == [LND, SWG, SWG, LND, LND, SWG] and landed == (0, 3, 4) and ended == missed == ()
     # LND -> WAS only when the other tripod is all up; LND -> SWG on lost contact.
-    ph, _, ended = efsm_step([LND] * 6, A)
+    ph, _, ended, _ = efsm_step([LND] * 6, A)
     assert ph.tolist() == [WAS, SWG, SWG, WAS, WAS, SWG] and ended == (1, 2, 5)
     assert efsm_step([LND] * 6, ones)[0].tolist() == [LND] * 6
     # WAS -> TKO at six contacts (ends the sequence); WAS -> SWG on lost contact.
-    ph, _, ended = efsm_step([WAS] * 6, ones)
+    ph, _, ended, _ = efsm_step([WAS] * 6, ones)
     assert ph.tolist() == [TKO] * 6 and ended == tuple(range(6))
-    ph, _, ended = efsm_step([WAS] * 6, A)
+    ph, _, ended, _ = efsm_step([WAS] * 6, A)
     assert ph.tolist() == [WAS, SWG, SWG, WAS, WAS, SWG] and ended == (1, 2, 5)
     # TKO -> SWG on lift-off, and when the other tripod is all up (missed swing).
     assert efsm_step([TKO] * 6, ones)[0].tolist() == [TKO] * 6
     assert efsm_step([TKO] * 6, zeros)[0].tolist() == [SWG] * 6
-    assert efsm_step([TKO] * 6, A)[0].tolist() == [SWG] * 6
+    step = efsm_step([TKO] * 6, A)
+    assert step.phase.tolist() == [SWG] * 6 and step.missed == (0, 3, 4)
     with pytest.raises(ValueError):
         efsm_step([7] * 6, ones)
 
@@ -122,6 +123,7 @@ def test_clean_gait_emits_one_sequence_per_leg_per_cycle():
 
 def test_recorder_cap_keeps_the_true_end_time_and_copies_cheaply():
     rec = FootfallRecorder(max_samples=5)
+    rec.mark_unseen_touchdown(2, False)  # the foot was seen in the air: its landing is real
     rec.start(2, (1.0, 2.0, 0.1))
     for k in range(10):
         rec.append(2, k * DT, 0.1 - k * 1e-3, 10.0 * k, LND)
@@ -131,6 +133,12 @@ def test_recorder_cap_keeps_the_true_end_time_and_copies_cheaply():
     assert len(m.t) == 5 and m.t[-1] == pytest.approx(10 * DT) and m.phase[-1] == WAS
     assert clone.num_samples(2) == 5 and clone.is_open(2) and clone.finish(2).t[-1] == pytest.approx(9 * DT)
     assert rec.finish(2) is None and m.id == 1 and rec.next_id == 2
+    # A touch-down that was not observed (never seen in the air, or after the TKO recovery edge)
+    # records no LND samples, so Check 1 rejects it.
+    rec.start(0, (0.0, 0.0, 0.0))
+    rec.append(0, 0.0, 0.0, 1.0, LND)
+    rec.append(0, DT, 0.0, 2.0, WAS)
+    assert rec.finish(0).phase.tolist() == [WAS]
     assert copy.deepcopy(m) is m
 
 
@@ -189,12 +197,15 @@ def test_efsm_recovers_from_perturbations(case):
         seqs = [m.sequence for _, m in msgs if m.leg == i]
         assert seqs == sorted(set(seqs))
         assert set(seqs) | ({rec.sequence[i]} if rec.is_open(i) else set()) == set(range(1, rec.sequence[i] + 1))
+    # Sequences hold LND then WAS samples, in time order; the first sample of one that begins
+    # with LND is the touch-down (R latched there); one begun at an unseen touch-down has no LND.
     for k, m in msgs:
-        assert len(m.t) >= 1 and set(m.phase.tolist()) <= {LND, WAS} and m.phase[0] == LND
-        assert np.all(np.diff(m.phase) >= 0) and np.all(np.diff(m.t) > 0) and m.t[-1] < k * DT + 1e-12
-        first = int(round(m.t[0] / DT))
-        np.testing.assert_array_equal(m.R, p[first, 3 * m.leg:3 * m.leg + 3])
-        assert m.R[2] == m.z[0]
+        assert set(m.phase.tolist()) <= {LND, WAS} and np.all(np.diff(m.phase) >= 0)
+        assert np.all(np.diff(m.t) > 0) and (len(m.t) == 0 or m.t[-1] < k * DT + 1e-12)
+        if len(m.t) and m.phase[0] == LND:
+            L = int(round(m.t[0] / DT))
+            np.testing.assert_array_equal(m.R, p[L, 3 * m.leg:3 * m.leg + 3])
+            assert L > 0 and not C[L - 1, m.leg]  # an observed touch-down: in the air just before
     # Once the clean pattern resumes: nothing stays in one phase for more than a gait cycle ...
     tail = phases[tail_start:]
     for i in range(6):
@@ -212,7 +223,7 @@ def test_efsm_recovers_from_perturbations(case):
         for a, b in zip(col[:-1], col[1:]):
             assert a == b or CYCLE[int(a)] == b, (i, a, b)
     for k, m in msgs:
-        if m.t[0] >= settled * DT:
+        if k >= settled + 2 * P:  # began after the EFSM settled (a stance is shorter than 2P)
             assert LND in m.phase and WAS in m.phase and phases[k, m.leg] == TKO
 
 

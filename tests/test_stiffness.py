@@ -18,7 +18,7 @@ from tercap_drake.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtracto
 from test_efsm import _zoh, tripod_pattern
 
 DT = 1.0 / 250.0
-CFG = StiffnessExtractorConfig(scale_file="")
+CFG = StiffnessExtractorConfig(scale_file="", half_cycle=1.5)  # the thesis gait: 1.5 s half cycles
 
 
 def spring_sequence(K=2300.0, *, peak_force=70.0, n_lnd=50, n_was=250, peak_at=100, noise=2.0,
@@ -78,16 +78,23 @@ def test_floor_is_rigid_with_rho_zero():
 def test_check1_incomplete():
     seq = spring_sequence()
     assert extract(modified(seq, phase=np.full(300, Phase.LND)), CFG).reject_reason == "incomplete"
-    assert extract(modified(seq, phase=[Phase.LND] * 2 + [Phase.WAS] * 298), CFG).reject_reason == "incomplete"
+    assert extract(modified(seq, phase=np.full(300, Phase.WAS)), CFG).reject_reason == "incomplete"
+    two = modified(seq, phase=[Phase.LND] * 2 + [Phase.WAS] * 298)
+    assert extract(two, CFG).accepted
+    strict = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, min_lnd_samples=3)
+    assert extract(two, strict).reject_reason == "incomplete"
     empty = modified(seq, t=[], z=[], fz=[], phase=[])
     m = extract(empty, CFG)
     assert m.reject_reason == "incomplete" and not m.accepted and math.isnan(m.time) and math.isnan(m.rho)
 
 
 def test_check2_excessive_duration():
-    seq = spring_sequence(n_was=600, peak_at=300)  # 650 samples at 4 ms: 2.6 s
-    assert extract(seq, CFG).reject_reason == "excessive_duration"
-    assert extract(seq, StiffnessExtractorConfig(scale_file="", max_duration=3.0)).accepted
+    seq = spring_sequence()  # 300 samples at 4 ms: 1.2 s
+    assert extract(seq, CFG).accepted  # limit 1.5 x 1.5 s
+    assert extract(spring_sequence(n_was=600, peak_at=300), CFG).reject_reason == "excessive_duration"
+    project_gait = StiffnessExtractorConfig(scale_file="")  # 0.75 s half cycles: limit 1.125 s
+    assert extract(seq, project_gait).reject_reason == "excessive_duration"
+    assert extract(spring_sequence(n_lnd=25, n_was=225), project_gait).accepted  # 1.0 s
 
 
 def test_check4_discontinuities():
@@ -109,20 +116,21 @@ def test_check4_discontinuities():
 def test_rse_and_mse_gates():
     # White GRF noise this large also trips Check 4 (sample-to-sample jumps): loosen it here.
     assert extract(spring_sequence(noise=15.0), CFG).reject_reason == "discontinuity"
-    loose = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9)
+    loose = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9)
     assert extract(spring_sequence(noise=15.0), loose).reject_reason == "mse"  # RSE ~15, MSE ~225
     assert extract(spring_sequence(noise=60.0), loose).reject_reason == "rse"
-    looser = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, max_mse=1e4)
+    looser = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9, max_mse=1e4)
     assert extract(spring_sequence(noise=15.0), looser).accepted
 
 
 def test_bad_fits_are_rejected_with_a_reason(monkeypatch):
     seq = spring_sequence(noise=0.5)
     falling = modified(seq, fz=80.0 - seq.fz)  # GRF decreasing with displacement
-    m = extract(falling, StiffnessExtractorConfig(scale_file="", max_force_jump=1e9))
+    m = extract(falling, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9))
     assert m.reject_reason == "negative_stiffness" and m.K < 0 and not m.accepted
     early = spring_sequence(n_lnd=3, peak_at=0)
-    jumpy = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, max_displacement_jump=1.0)
+    jumpy = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9,
+                                     max_displacement_jump=1.0)
     assert extract(early, jumpy).reject_reason == "short_fit_window"
     flat = modified(seq, z=np.where(np.arange(300) < 160, seq.R[2], seq.R[2] - 0.006),
                     fz=np.where(np.arange(300) == 150, 75.0, 60.0))
