@@ -154,15 +154,12 @@ class TripodGait:
 
     def joints(self, p_BF: np.ndarray, dp_BF_dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions (IK, clamped) and velocities (J^-1 pdot) for foot targets."""
-        q = np.concatenate([d.leg_ik(leg, p_BF[leg], clamp=True) for leg in range(d.NUM_LEGS)])
-        v = np.empty(d.NUM_JOINTS)
-        for leg in range(d.NUM_LEGS):
-            sl = d.leg_slice(leg)
-            J = d.leg_jacobian(leg, q[sl])
-            try:
-                v[sl] = np.linalg.solve(J, dp_BF_dt[leg])
-            except np.linalg.LinAlgError:
-                v[sl] = 0.0
+        q, _ = d.inverse_kinematics_clamped(p_BF)
+        J = d.foot_jacobians_all(q)
+        try:
+            v = np.linalg.solve(J, np.asarray(dp_BF_dt, float)[..., None])[..., 0].ravel()
+        except np.linalg.LinAlgError:  # a singular leg: command no velocity rather than fail
+            v = np.zeros(d.NUM_JOINTS)
         limit = d.VELOCITY_LIMITS
         return q, np.clip(v, -limit, limit)
 

@@ -29,13 +29,9 @@ def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray) -> np.ndarray:
     q = np.asarray(q, float)
     tau = np.asarray(tau, float)
     g_B = np.asarray(R_MB, float).T @ GRAVITY_M
-    F = np.empty((d.NUM_LEGS, 3))
-    for leg in range(d.NUM_LEGS):
-        s = d.leg_slice(leg)
-        J = d.leg_jacobian(leg, q[s])
-        tau_g = d.leg_gravity_torques(leg, q[s], g_B)
-        F[leg] = -np.linalg.solve(J.T, tau[s] + tau_g)
-    return F
+    J = d.foot_jacobians_all(q)
+    rhs = (tau + d.gravity_torques_all(q, g_B)).reshape(d.NUM_LEGS, 3, 1)
+    return -np.linalg.solve(np.transpose(J, (0, 2, 1)), rhs)[..., 0]
 
 
 def observe(q, v, tau, X_MB: RigidTransform):
@@ -43,8 +39,8 @@ def observe(q, v, tau, X_MB: RigidTransform):
     q = np.asarray(q, float)
     v = np.asarray(v, float)
     R = X_MB.rotation().matrix()
-    p_BF = d.foot_positions(q)
-    J = d.foot_jacobians(q)
+    p_BF = d.foot_positions_all(q)
+    J = d.foot_jacobians_all(q)
     v_BF = np.einsum("lij,lj->li", J, v.reshape(d.NUM_LEGS, 3))
     p_MF = p_BF @ R.T + X_MB.translation()
     return p_BF, p_MF, v_BF, foot_forces(q, tau, R)

@@ -35,7 +35,7 @@ from tercap_drake import terrain
 class SimConfig:
     """Physics settings. Defaults are the fastest whose foot sinkage on every preset stays
     within 10% of a fine reference (benchmarks/contact_settings.py)."""
-    time_step: float = 0.002
+    time_step: float = 0.004
     discrete_contact_approximation: str = "lagged"   # lagged | sap | similar
     contact: terrain.ContactConfig = dataclasses.field(default_factory=terrain.ContactConfig)
     kp: list[float] = dataclasses.field(default_factory=lambda: list(daisy_model.DEFAULT_KP))

@@ -20,6 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from tercap_drake import daisy as d
 from tercap_drake import scenario as scn
+from tercap_drake import sim_robot
 from tercap_drake import terrain
 
 TRIPOD_LOAD_N = d.ROBOT_MASS * d.GRAVITY / 3.0
@@ -34,12 +35,17 @@ class SinkageResult:
     sim_time_s: float
 
 
-def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: float = 0.002,
-                 resolution_hint: float = 0.0125, approximation: str = "lagged",
+_SIM = sim_robot.SimConfig()
+
+
+def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: float = _SIM.time_step,
+                 resolution_hint: float = _SIM.contact.foot_resolution_hint,
+                 approximation: str = _SIM.discrete_contact_approximation,
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
                  buried_depth: float | None = None, layer_thickness: float = 0.1,
                  materials: dict | None = None) -> SinkageResult:
-    """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material``.
+    """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material`` (contact
+    settings default to the simulation's, SimConfig).
 
     With ``buried_depth`` a plate lies under the patch with its top that far below the surface.
     """

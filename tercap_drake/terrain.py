@@ -33,7 +33,7 @@ FOOT_FRICTION = 1.0
 class ContactConfig:
     """Contact model of the simulation (chosen by benchmarks/contact_settings.py)."""
     model: str = "hydroelastic"          # "hydroelastic" | "point"
-    foot_resolution_hint: float = 0.0125  # [m] tessellation of the rigid sphere feet
+    foot_resolution_hint: float = 0.005   # [m] tessellation of the rigid sphere feet
     foot_point_stiffness: float = 1.0e6   # feet's own share in point contact (combined in series)
 
 

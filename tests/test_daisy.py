@@ -128,3 +128,18 @@ def test_joint_names_follow_hebi_modules():
     names = d.joint_names()
     assert names[:3] == ["L1_J1_base", "L1_J2_shoulder", "L1_J3_elbow"]
     assert names[-1] == "L6_J3_elbow" and len(names) == 18
+
+
+def test_vectorised_kinematics_equal_the_per_leg_functions():
+    for _ in range(30):
+        q = RNG.uniform(-1.2, 1.2, 18)
+        g = RNG.normal(size=3)
+        np.testing.assert_allclose(d.foot_positions_all(q), d.foot_positions(q), atol=1e-12)
+        np.testing.assert_allclose(d.foot_jacobians_all(q), d.foot_jacobians(q), atol=1e-12)
+        np.testing.assert_allclose(d.gravity_torques_all(q, g), d.gravity_torques(q, g), atol=1e-12)
+        P = d.nominal_foot_positions() + RNG.uniform(-0.4, 0.4, (6, 3))
+        q_vec, clamped = d.inverse_kinematics_clamped(P)
+        np.testing.assert_allclose(q_vec, np.concatenate([d.leg_ik(i, P[i], clamp=True) for i in range(6)]), atol=1e-12)
+        for leg in range(6):
+            if not clamped[leg]:
+                np.testing.assert_allclose(d.leg_fk(leg, q_vec[3 * leg:3 * leg + 3]), P[leg], atol=1e-9)
