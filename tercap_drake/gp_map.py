@@ -90,7 +90,8 @@ class GpMapConfig:
     per_leg: bool = True                       # one GP per leg (thesis); False: one GP, all legs
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
     rate_hz: float = 250.0                     # mapper update rate
-    latency: float = 0.0                       # heap: apply observations with time <= now - latency
+    latency: float | None = None               # heap: None applies all queued each tick, else
+                                               # only those with time <= now - latency
     cutoff_tol: float = 1e-12                  # kernel cut-off (relative); 0 = dense, no cut-off
     std_includes_noise: bool = False           # report predictive std of an observation instead
     num_legs: int = 6
@@ -367,7 +368,8 @@ class ObservationHeap:
     """Time-ordered heap of pending observations (thesis 6.3: "time-ordered observation heaps").
 
     ``pop_ready(now, latency)`` removes and returns, oldest first, every observation with
-    ``time <= now - latency``; that is what "consumed" means. An observation that arrives late
+    ``time <= now - latency``; that is what "consumed" means (the map pops with ``now = inf``,
+    i.e. everything queued, unless ``GpMapConfig.latency`` is set). An observation that arrives late
     (its time is older than ones already consumed) is still applied, at the next pop, in time
     order among the pending ones; the exact GP posterior does not depend on the order, so the
     heap only fixes a deterministic processing order. Ties keep push order."""
@@ -440,8 +442,10 @@ class StiffnessGpMap:
         return bool(m.accepted) and self.push(Observation(m.time, m.leg, m.x, m.y, m.rho, m.id))
 
     def process(self, now: float = math.inf) -> int:
-        """Apply every queued observation with time <= now - latency; returns how many."""
-        ready = self.heap.pop_ready(now, self.cfg.latency)
+        """Apply the queued observations that are due (all of them when ``latency`` is None,
+        else those with time <= now - latency), oldest first; returns how many."""
+        lat = self.cfg.latency
+        ready = self.heap.pop_ready(math.inf if lat is None else now, lat or 0.0)
         groups: dict[int, list[Observation]] = {}
         for o in ready:  # time order is kept inside each leg's batch
             groups.setdefault(o.leg if self.cfg.per_leg else 0, []).append(o)
@@ -485,4 +489,50 @@ class StiffnessGpMap:
         return StiffnessMap(x=frozen_array(self.x), y=frozen_array(self.y), mean=frozen_array(mean),
                             std=frozen_array(std), leg_mean=frozen_array(leg_mean),
                             leg_std=frozen_array(leg_std), n_obs=self.n_obs, version=self.version,
-                            time=float(time))
+                            time=float(time), model=self, leg_n_obs=tuple(f.n for f in self.fields))
+
+
+# ---------------------------------------------------------------------- hyperparameters
+
+@dataclasses.dataclass(frozen=True)
+class KernelFit:
+    """Marginal-likelihood fit of the map kernel on recorded footfalls (thesis values beside)."""
+    length_scale: float
+    noise: float
+    nu: float
+    prior_mean: float
+    n_accepted: int
+    n_used: int
+    log_marginal_likelihood: float
+    thesis_log_marginal_likelihood: float
+    thesis_length_scale: float = THESIS_LENGTH_SCALE
+    thesis_noise: float = THESIS_NOISE
+
+
+def fit_kernel(footfalls_csv, config: GpMapConfig | None = None, max_points: int = 1500,
+               seed: int = 0, n_restarts: int = 2) -> KernelFit:
+    """Fit length scale and noise variance by maximising the log marginal likelihood
+    (scikit-learn, L-BFGS with restarts) on the accepted rows of a footfalls.csv (x, y, rho), with
+    ``nu`` and the prior mean from ``config``. One pooled GP over all legs (rho is already a
+    per-leg score). More than ``max_points`` rows are subsampled (seeded) to bound O(n^3)."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from tercap_drake.records import read_footfalls
+    cfg = config or GpMapConfig()
+    ff = read_footfalls(footfalls_csv)
+    X = np.column_stack([ff["x"], ff["y"]])
+    ok = (ff["accepted"] == 1) & np.isfinite(ff["rho"]) & np.isfinite(X).all(axis=1)
+    X, y = X[ok], ff["rho"][ok]
+    if len(y) < 5:
+        raise ValueError(f"{footfalls_csv}: {len(y)} accepted footfalls with a score; need at least 5")
+    rng = np.random.default_rng(seed)
+    use = np.sort(rng.choice(len(y), max_points, replace=False)) if len(y) > max_points else slice(None)
+    kernel = (Matern(cfg.length_scale, length_scale_bounds=(0.01, 10.0), nu=cfg.nu)
+              + WhiteKernel(cfg.noise, noise_level_bounds=(1e-5, 10.0)))
+    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=n_restarts,
+                                  random_state=seed).fit(X[use], y[use] - cfg.prior_mean)
+    thesis = sklearn_kernel(GpMapConfig(nu=cfg.nu))
+    return KernelFit(length_scale=float(gp.kernel_.k1.length_scale), noise=float(gp.kernel_.k2.noise_level),
+                     nu=cfg.nu, prior_mean=cfg.prior_mean, n_accepted=int(len(y)),
+                     n_used=int(len(y[use])), log_marginal_likelihood=float(gp.log_marginal_likelihood_value_),
+                     thesis_log_marginal_likelihood=float(gp.log_marginal_likelihood(thesis.theta)))

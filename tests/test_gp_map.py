@@ -204,7 +204,7 @@ def test_map_through_heap_out_of_order_matches_sklearn(grid):
 def test_per_leg_fields_and_combination():
     g = small_grid()
     rng = np.random.default_rng(8)
-    cfg = GpMapConfig()
+    cfg = GpMapConfig(latency=0.0)
     mp = StiffnessGpMap(cfg, g)
     pts = g.points()
     data = {}

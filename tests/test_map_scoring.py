@@ -1,0 +1,97 @@
+"""Map scoring (tercap_drake.map_scoring) and a synthetic map + scoring test on a scenario."""
+
+import numpy as np
+import pytest
+
+from tercap_drake.daisy import MOUNT_ANGLES, TRIPODS
+from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.map_scoring import arena_mask, blobs, score_map, stiff_cells, walked_mask
+from tercap_drake.scenario import ground_truth, load_scenario, resolve_materials, truth_at
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("majority_mattress")
+
+
+@pytest.fixture(scope="module")
+def truth(scenario):
+    return ground_truth(scenario)
+
+
+def lawnmower_footfalls(sc, lane=0.2, step=0.07, noise=0.1, seed=0):
+    """Tripod footfalls of a body walking lanes over the arena; rho = truth (0/1) + noise."""
+    rng = np.random.default_rng(seed)
+    table = resolve_materials(sc)
+    feet = 0.55 * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES)])
+    obs, k = [], 0
+    for j, yl in enumerate(np.arange(0.65, 3.96, lane)):
+        xs = np.arange(0.65, 3.96, step)
+        for x in (xs if j % 2 == 0 else xs[::-1]):
+            for leg in TRIPODS[k % 2]:
+                p = np.array([x, yl]) + feet[leg] + rng.normal(0, 0.02, 2)
+                rho = 0.0 if truth_at(sc, p[0], p[1], table)[1] else 1.0
+                obs.append(Observation(0.75 * k, leg, p[0], p[1],
+                                       float(np.clip(rho + rng.normal(0, noise), 0, 1))))
+            k += 1
+    return obs
+
+
+def test_synthetic_lawnmower_map_finds_every_plate(scenario, truth):
+    obs = lawnmower_footfalls(scenario)
+    mp = StiffnessGpMap(GpMapConfig(), truth.grid)  # thesis defaults: per-leg GPs, combined
+    for o in obs:
+        mp.push(o)
+    mp.process()
+    mean, std, _, _ = mp.layers()
+    xy = np.array([[o.x, o.y] for o in obs])
+    s = score_map(mean, truth, xy, std=std)
+    assert [o["found"] for o in s["objects"]] == [True, True]
+    assert s["recall"] == 1.0
+    assert s["iou_stiff"] >= 0.8, s
+    assert s["false_positive_blobs"] == 0
+    assert s["rmse"] < 0.15
+    centers = [o["center"] for o in s["objects"]]
+    np.testing.assert_allclose(centers, [b.center for b in scenario.buried], atol=0.03)
+
+
+def test_perfect_and_blank_maps(truth):
+    s = score_map(truth.rho, truth)
+    assert s["iou_stiff"] == 1.0 and s["recall"] == 1.0 and s["false_positive_blobs"] == 0
+    assert s["rmse"] == 0.0
+    assert s["mask_cells"] == int(arena_mask(truth.grid).sum()) == 92 * 92
+    blank = score_map(np.ones(truth.grid.shape), truth)
+    assert blank["recall"] == 0.0 and blank["iou_stiff"] == 0.0 and blank["blobs"] == 0
+    assert not any(o["found"] for o in blank["objects"])
+    assert set(s) >= {"objects", "recall", "false_positive_blobs", "iou_stiff", "rmse"}
+    assert set(s["objects"][0]) == {"id", "center", "found"}
+
+
+def test_false_positive_blob_and_std_mask(truth):
+    mean = truth.rho.copy()
+    r, c = truth.grid.index_of((2.3, 2.3))  # mattress in the middle of the arena
+    mean[r - 2:r + 2, c - 2:c + 2] = 0.1
+    s = score_map(mean, truth)
+    assert s["false_positive_blobs"] == 1 and s["iou_stiff"] < 1.0
+    assert score_map(mean, truth, min_blob_cells=17)["false_positive_blobs"] == 0
+    std = np.full(mean.shape, 0.1)
+    std[r - 2:r + 2, c - 2:c + 2] = 0.9  # the spurious blob is unknown terrain
+    masked = score_map(mean, truth, std=std, max_std=0.5)
+    assert masked["false_positive_blobs"] == 0 and masked["iou_stiff"] == 1.0
+    assert stiff_cells([0.2, 0.6, 0.2], 0.5, std=[0.1, 0.1, 0.9], max_std=0.5).tolist() == [True, False, False]
+
+
+def test_walked_mask_limits_scoring(truth):
+    g = truth.grid
+    m = walked_mask(g, [[1.4, 1.5]], radius=0.3)
+    X, Y = np.meshgrid(g.x, g.y)
+    np.testing.assert_array_equal(m, np.hypot(X - 1.4, Y - 1.5) <= 0.3)
+    assert not walked_mask(g, np.zeros((0, 2))).any()
+    # walking only around plate 1 at (1.4, 1.5): plate 0 cannot be found, plate 1 is
+    s = score_map(truth.rho, truth, footfall_xy=[[1.4, 1.5]])
+    assert [o["found"] for o in s["objects"]] == [False, True] and s["recall"] == 0.5
+    assert s["mask_cells"] == int(m.sum())
+    labels, n = blobs(truth.stiff & arena_mask(g))
+    assert n == 4  # two planks, two plates
+    with pytest.raises(ValueError):
+        score_map(np.ones((3, 3)), truth)
