@@ -273,3 +273,45 @@ def test_config_yaml_and_validation():
     assert (d.length_scale, d.nu, d.noise, d.prior_mean, d.per_leg, d.rate_hz) == (0.16, 1.5, 0.18, 1.0, True, 250.0)
     with pytest.raises(ValueError):
         StiffnessGpMap(GpMapConfig(combine="max"), small_grid())
+
+
+def write_footfalls(path, X, rho, accepted):
+    from tercap_drake.records import FOOTFALL_COLUMNS, CsvRecorder
+    with CsvRecorder(path, FOOTFALL_COLUMNS) as rec:
+        for i, ((x, y), r, a) in enumerate(zip(X, rho, accepted)):
+            rec.write({"time": 0.1 * i, "leg": i % 6, "sequence": i, "x": x, "y": y, "K": 1e4,
+                       "rse": 1.0, "mse": 1.0, "rho": r, "accepted": a,
+                       "reject_reason": "" if a else "rse", "truth_material": "mattress",
+                       "truth_rigid": False})
+
+
+def test_fit_kernel_recovers_hyperparameters_and_cli(tmp_path, capsys):
+    import json
+
+    from tercap_drake.cli import main
+    from tercap_drake.gp_map import fit_kernel
+    rng = np.random.default_rng(10)
+    n = 300
+    X = rng.uniform(0, 3.0, (n, 2))
+    true = GpMapConfig(length_scale=0.3, noise=0.1)
+    K = make_kernel(true)(X) + true.noise * np.eye(n)
+    rho = 1.0 + np.linalg.cholesky(K) @ rng.standard_normal(n)
+    accepted = np.ones(n, bool)
+    accepted[::10] = False
+    rho[::10] = 50.0  # rejected rows carry garbage: they must be ignored
+    rho[3] = np.nan   # accepted without a score: ignored
+    csv = tmp_path / "footfalls.csv"
+    write_footfalls(csv, X, rho, accepted)
+    fit = fit_kernel(csv, n_restarts=0)
+    assert fit.n_accepted == n - 30 - 1 == fit.n_used
+    assert 0.2 < fit.length_scale < 0.45 and 0.05 < fit.noise < 0.2
+    assert fit.log_marginal_likelihood > fit.thesis_log_marginal_likelihood
+    out = tmp_path / "fit.json"
+    assert main(["fit-kernel", str(csv), "--out", str(out), "--max-points", "200"]) == 0
+    text = capsys.readouterr().out
+    assert "0.1600" in text and "0.1800" in text and "200 used" in text
+    data = json.loads(out.read_text())
+    assert data["thesis_length_scale"] == 0.16 and data["n_used"] == 200 and data["source"] == str(csv)
+    assert main(["fit-kernel", str(tmp_path / "missing.csv")]) == 2
+    write_footfalls(tmp_path / "few.csv", X[:3], rho[:3] * 0 + 1, [True] * 3)
+    assert main(["fit-kernel", str(tmp_path / "few.csv")]) == 2
