@@ -24,6 +24,12 @@ band-major (bands of grid rows, x-major inside a band) so that a window is one c
 column range per band. Coincident and duplicate inputs are fine: the Schur complement is
 at least ``sigma_n^2`` (``noise`` must be > 0).
 
+Speed. An update costs O(n^2 k) for the triangular solve and O(n k cells) for the product
+``L21 V`` on the window, which dominates (59 MB of V at n = 1000). BLAS runs single-threaded
+inside the field (multi-threaded OpenBLAS busy-waits and is erratic on a shared machine); the
+product is spread over ``threads`` Python threads by column groups instead, each column made by
+one thread, so results are bit-identical for any thread count. ``benchmarks/gp_map.py`` times it.
+
 Reported std. ``GpField.std_grid()`` is the latent std of f (what the map and planner want);
 ``std_grid(include_noise=True)`` adds ``sigma_n^2`` first, which is what scikit-learn's
 ``predict(return_std=True)`` returns when the WhiteKernel is part of its kernel.
@@ -58,26 +64,59 @@ from scipy.linalg.lapack import dtrtrs
 from sklearn.gaussian_process.kernels import Kernel, Matern, WhiteKernel
 from threadpoolctl import ThreadpoolController
 
-from tercap_drake.messages import FootholdMeasurement, StiffnessMap
+from tercap_drake.messages import FootholdMeasurement, StiffnessMap, frozen_array
 
 THESIS_LENGTH_SCALE = 0.16
 THESIS_NOISE = 0.18
 _BLAS = ThreadpoolController()
+_POOL: list = []  # one shared ThreadPoolExecutor, made on first use
 
 
-def _blas_limit(threads):
-    """Context limiting BLAS threads (None: leave them). The updates are rank-k products that
-    stream memory; multi-threaded OpenBLAS busy-waits and is erratic on a shared machine."""
-    return _BLAS.limit(limits=threads, user_api="blas")
+def _run_parallel(tasks) -> None:
+    """Run callables, the first in this thread and the others in the shared pool."""
+    if len(tasks) == 1:
+        return tasks[0]()
+    if not _POOL or _POOL[0]._max_workers < len(tasks) - 1:
+        from concurrent.futures import ThreadPoolExecutor
+        _POOL[:] = [ThreadPoolExecutor(len(tasks) - 1, thread_name_prefix="gp_map")]
+    futures = [_POOL[0].submit(t) for t in tasks[1:]]
+    tasks[0]()
+    for f in futures:
+        f.result()
 
 
 def _limited(method):
-    """Run a GpField method under the field's BLAS thread limit."""
+    """Run a GpField method with single-threaded BLAS: the updates are rank-k products that
+    stream memory, and multi-threaded OpenBLAS busy-waits (10x slower on a loaded machine);
+    :meth:`GpField._grid_update` spreads the big product over Python threads instead."""
     def wrapper(self, *args, **kw):
-        with _blas_limit(self.blas_threads):
+        with _BLAS.limit(limits=1, user_api="blas"):
             return method(self, *args, **kw)
     wrapper.__name__, wrapper.__doc__ = method.__name__, method.__doc__
     return wrapper
+
+
+def _split(segs, parts: int) -> list[list[tuple[int, int, int]]]:
+    """Cut column ranges into ``parts`` groups of about equal width: (a, b, output offset)."""
+    total = sum(b - a for a, b in segs)
+    groups, cur, filled, pos = [], [], 0, 0
+    for a, b in segs:
+        while a < b:
+            room = -(-total * (len(groups) + 1) // parts) - filled
+            w = min(b - a, room)
+            cur.append((a, a + w, pos))
+            a, pos, filled = a + w, pos + w, filled + w
+            if filled >= -(-total * (len(groups) + 1) // parts):
+                groups.append(cur)
+                cur = []
+    return groups + ([cur] if cur else [])
+
+
+def _lower_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """L^-1 B for a small lower-triangular L (k x k); k = 1 is a division."""
+    if len(L) == 1:
+        return B / L[0, 0]
+    return solve_triangular(L, B, lower=True, check_finite=False)
 
 
 @dataclasses.dataclass
@@ -90,6 +129,7 @@ class GpMapConfig:
     per_leg: bool = True                       # one GP per leg (thesis); False: one GP, all legs
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
     rate_hz: float = 250.0                     # mapper update rate
+    threads: int = 2                           # threads for the grid update (1 = none)
     latency: float | None = None               # heap: None applies all queued each tick, else
                                                # only those with time <= now - latency
     cutoff_tol: float = 1e-12                  # kernel cut-off (relative); 0 = dense, no cut-off
@@ -132,13 +172,13 @@ class GpField:
 
     def __init__(self, kernel: Kernel, noise: float, x, y, prior_mean: float = 0.0,
                  cutoff_tol: float = 1e-12, alpha: float = 1e-10, capacity: int = 256,
-                 band_rows: int = 6, blas_threads: int | None = 1):
+                 band_rows: int = 6, threads: int = 2):
         if not noise > 0:
             raise ValueError(f"noise variance must be positive, got {noise}")
         self.kernel = kernel
         self.noise = float(noise)
         self.alpha = float(alpha)
-        self.blas_threads = blas_threads
+        self.threads = max(int(threads), 1)
         self.prior_mean = float(prior_mean)
         self.grid_x = np.asarray(x, float)
         self.grid_y = np.asarray(y, float)
@@ -164,6 +204,8 @@ class GpField:
         self._var = self._prior_var.copy()
         self.n = 0
         self.version = 0
+        self._changes = 0  # counts every add and rollback (grid cache key)
+        self._cache = (-1, None, None)
         self._cap = 0
         self._reserve(max(int(capacity), 1))
 
@@ -200,6 +242,8 @@ class GpField:
             if b > a:
                 h = r1 - r0
                 segs.append((off + a * h, off + b * h))
+        if sum(b - a for a, b in segs) > 0.85 * self.m:  # fewer, longer products are faster
+            return [(0, self.m)]
         return segs
 
     # ------------------------------------------------------------------ updates
@@ -224,23 +268,12 @@ class GpField:
             rhs = rn - L21T.T @ self._beta[:n]
         else:
             rhs = rn
-        L22 = np.linalg.cholesky(S)
-        beta_new = solve_triangular(L22, rhs, lower=True, check_finite=False)
-        segs = self._window(Xn)
-        idx = np.concatenate([np.arange(a, b) for a, b in segs]) if segs else np.zeros(0, int)
-        if len(segs) == 1 and segs[0] == (0, self.m):
-            idx = slice(None)
-        c = self.kernel(Xn, self._G[idx])
-        if n:
-            A = np.ascontiguousarray(L21T.T)
-            pos = 0
-            for a, b in segs:
-                c[:, pos:pos + b - a] -= A @ self._V[:n, a:b]
-                pos += b - a
-        Vn = solve_triangular(L22, c, lower=True, check_finite=False)
-        self._V[n:n + k, idx] = Vn
-        self._mean[idx] += Vn.T @ beta_new
-        self._var[idx] -= np.einsum("ij,ij->j", Vn, Vn)
+        L22 = np.linalg.cholesky(S) if k > 1 else np.sqrt(S)
+        if not np.all(np.isfinite(L22)):
+            raise np.linalg.LinAlgError("Schur complement is not positive definite")
+        beta_new = _lower_solve(L22, rhs)
+        A = np.ascontiguousarray(L21T.T) if n else None
+        self._grid_update(Xn, A, L22, beta_new, self._window(Xn))
         self._X[n:n + k] = Xn
         self._r[n:n + k] = rn
         self._beta[n:n + k] = beta_new
@@ -249,6 +282,37 @@ class GpField:
         self._L[n:n + k, n:n + k] = L22
         self.n = n + k
         self.version += 1
+        self._changes += 1
+
+    def _grid_update(self, Xn, A, L22, beta_new, segs) -> None:
+        """New rows of V on the window, and the rank-k mean and variance updates:
+        ``V_new = L22^-1 (k(Xn, G) - A V)``. ``A V`` (A = L21, k x n) is the one O(n x cells)
+        step; it is spread over ``threads`` Python threads by column groups (BLAS itself runs
+        single-threaded). Each column is made by one thread, so results do not depend on it."""
+        n, k = self.n, len(Xn)
+        width = sum(b - a for a, b in segs)
+        parts = self.threads if n * width * k > 3_000_000 else 1
+
+        def run(group):
+            G = np.concatenate([self._G[a:b] for a, b, _ in group])
+            c = self.kernel(Xn, G)
+            pos = 0
+            if A is not None:
+                for a, b, _ in group:
+                    c[:, pos:pos + b - a] -= A @ self._V[:n, a:b]
+                    pos += b - a
+            Vn = _lower_solve(L22, c)
+            dm, dv = Vn.T @ beta_new, np.einsum("ij,ij->j", Vn, Vn)
+            pos = 0
+            for a, b, _ in group:
+                w = b - a
+                self._V[n:n + k, a:b] = Vn[:, pos:pos + w]
+                self._mean[a:b] += dm[pos:pos + w]
+                self._var[a:b] -= dv[pos:pos + w]
+                pos += w
+
+        groups = [g for g in _split(segs, parts) if g]
+        _run_parallel([lambda g=g: run(g) for g in groups])
 
     def checkpoint(self) -> tuple:
         """A token to undo later ``add`` calls with :meth:`rollback` (cost O(cells))."""
@@ -262,6 +326,7 @@ class GpField:
         self._L[n0:self.n, :self.n] = 0.0
         self.n, self.version = n0, version
         self._mean[:], self._var[:] = mean, var
+        self._changes += 1
 
     # ------------------------------------------------------------------ access
     @property
@@ -307,11 +372,21 @@ class GpField:
     def _to_grid(self, v: np.ndarray) -> np.ndarray:
         return v[self._nat_to_int].reshape(self.shape)
 
+    def _grids(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, latent variance) on the grid, read-only, cached until the next change."""
+        if self._cache[0] != self._changes:
+            mean, var = self._to_grid(self._mean), np.maximum(self._to_grid(self._var), 0.0)
+            mean.flags.writeable = var.flags.writeable = False
+            self._cache = (self._changes, mean, var)
+        return self._cache[1], self._cache[2]
+
     def mean_grid(self) -> np.ndarray:
-        return self._to_grid(self._mean)
+        """Posterior mean on the grid (ny, nx), read-only."""
+        return self._grids()[0]
 
     def var_grid(self, include_noise: bool = False) -> np.ndarray:
-        v = np.maximum(self._to_grid(self._var), 0.0)
+        """Latent posterior variance on the grid (ny, nx), read-only; + sigma_n^2 with noise."""
+        v = self._grids()[1]
         return v + self.noise if include_noise else v
 
     def std_grid(self, include_noise: bool = False) -> np.ndarray:
@@ -350,7 +425,7 @@ class GpField:
     @classmethod
     def from_config(cls, cfg: GpMapConfig, grid, **kw) -> "GpField":
         return cls(make_kernel(cfg), cfg.noise, grid.x, grid.y, prior_mean=cfg.prior_mean,
-                   cutoff_tol=cfg.cutoff_tol, **kw)
+                   cutoff_tol=cfg.cutoff_tol, threads=cfg.threads, **kw)
 
 
 # ---------------------------------------------------------------------- observation heap
@@ -483,56 +558,10 @@ class StiffnessGpMap:
         return self._cache
 
     def snapshot(self, time: float = 0.0) -> StiffnessMap:
-        """The current map as an immutable :class:`StiffnessMap` message."""
-        from tercap_drake.messages import frozen_array
+        """The current map as an immutable :class:`StiffnessMap` message; ``model`` is this map
+        (live: it keeps growing), ``leg_n_obs`` the per-field counts at the snapshot."""
         mean, std, leg_mean, leg_std = self.layers()
         return StiffnessMap(x=frozen_array(self.x), y=frozen_array(self.y), mean=frozen_array(mean),
                             std=frozen_array(std), leg_mean=frozen_array(leg_mean),
                             leg_std=frozen_array(leg_std), n_obs=self.n_obs, version=self.version,
                             time=float(time), model=self, leg_n_obs=tuple(f.n for f in self.fields))
-
-
-# ---------------------------------------------------------------------- hyperparameters
-
-@dataclasses.dataclass(frozen=True)
-class KernelFit:
-    """Marginal-likelihood fit of the map kernel on recorded footfalls (thesis values beside)."""
-    length_scale: float
-    noise: float
-    nu: float
-    prior_mean: float
-    n_accepted: int
-    n_used: int
-    log_marginal_likelihood: float
-    thesis_log_marginal_likelihood: float
-    thesis_length_scale: float = THESIS_LENGTH_SCALE
-    thesis_noise: float = THESIS_NOISE
-
-
-def fit_kernel(footfalls_csv, config: GpMapConfig | None = None, max_points: int = 1500,
-               seed: int = 0, n_restarts: int = 2) -> KernelFit:
-    """Fit length scale and noise variance by maximising the log marginal likelihood
-    (scikit-learn, L-BFGS with restarts) on the accepted rows of a footfalls.csv (x, y, rho), with
-    ``nu`` and the prior mean from ``config``. One pooled GP over all legs (rho is already a
-    per-leg score). More than ``max_points`` rows are subsampled (seeded) to bound O(n^3)."""
-    from sklearn.gaussian_process import GaussianProcessRegressor
-
-    from tercap_drake.records import read_footfalls
-    cfg = config or GpMapConfig()
-    ff = read_footfalls(footfalls_csv)
-    X = np.column_stack([ff["x"], ff["y"]])
-    ok = (ff["accepted"] == 1) & np.isfinite(ff["rho"]) & np.isfinite(X).all(axis=1)
-    X, y = X[ok], ff["rho"][ok]
-    if len(y) < 5:
-        raise ValueError(f"{footfalls_csv}: {len(y)} accepted footfalls with a score; need at least 5")
-    rng = np.random.default_rng(seed)
-    use = np.sort(rng.choice(len(y), max_points, replace=False)) if len(y) > max_points else slice(None)
-    kernel = (Matern(cfg.length_scale, length_scale_bounds=(0.01, 10.0), nu=cfg.nu)
-              + WhiteKernel(cfg.noise, noise_level_bounds=(1e-5, 10.0)))
-    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=n_restarts,
-                                  random_state=seed).fit(X[use], y[use] - cfg.prior_mean)
-    thesis = sklearn_kernel(GpMapConfig(nu=cfg.nu))
-    return KernelFit(length_scale=float(gp.kernel_.k1.length_scale), noise=float(gp.kernel_.k2.noise_level),
-                     nu=cfg.nu, prior_mean=cfg.prior_mean, n_accepted=int(len(y)),
-                     n_used=int(len(y[use])), log_marginal_likelihood=float(gp.log_marginal_likelihood_value_),
-                     thesis_log_marginal_likelihood=float(gp.log_marginal_likelihood(thesis.theta)))

@@ -15,12 +15,42 @@ experiments and the planner study of 7.3). Pure numpy/scipy.
   a buried object is *found* when a blob overlaps one of its cells; ``false_positive_blobs``
   counts blobs that overlap no stiff truth cell (buried object or rigid surface);
 * ``rmse`` of the mean against the truth rho (0 stiff, 1 soft) inside the mask.
+
+:func:`lawnmower_observations` is the synthetic measurement model used to test the map and
+scoring (and to benchmark the map): tripod footfalls of a body walking a lawnmower, scored
+0 / 1 from the ground truth plus Gaussian noise. It is not physics.
 """
 
 import numpy as np
 from scipy import ndimage
 
 EIGHT = np.ones((3, 3), bool)
+
+
+def lawnmower_observations(scenario, lane: float = 0.2, step: float = 0.07, noise: float = 0.1,
+                           seed: int = 0, edge: float = 0.65, stance_radius: float = 0.55) -> list:
+    """Observations (time-ordered) of tripod footfalls along a lawnmower: body lanes ``lane``
+    apart from ``edge`` to W - ``edge``, a half cycle every ``step`` metres (0.75 s), feet at
+    ``stance_radius`` around the body at the Daisy mount angles, rho = 0 on stiff truth and 1
+    elsewhere, plus N(0, noise^2), clipped into [0, 1]."""
+    from tercap_drake.daisy import MOUNT_ANGLES, TRIPODS
+    from tercap_drake.gp_map import Observation
+    from tercap_drake.scenario import resolve_materials, truth_at
+    rng = np.random.default_rng(seed)
+    table = resolve_materials(scenario)
+    W, H = scenario.arena.size
+    feet = stance_radius * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES)])
+    obs, k = [], 0
+    for j, yl in enumerate(np.arange(edge, H - edge + 1e-9, lane)):
+        xs = np.arange(edge, W - edge + 1e-9, step)
+        for x in (xs if j % 2 == 0 else xs[::-1]):
+            for leg in TRIPODS[k % 2]:
+                p = np.array([x, yl]) + feet[leg] + rng.normal(0, 0.02, 2)
+                rho = 0.0 if truth_at(scenario, p[0], p[1], table)[1] else 1.0
+                obs.append(Observation(0.75 * k, leg, float(p[0]), float(p[1]),
+                                       float(np.clip(rho + rng.normal(0, noise), 0, 1)), id=len(obs) + 1))
+            k += 1
+    return obs
 
 
 def stiff_cells(mean, threshold: float = 0.5, std=None, max_std: float | None = None) -> np.ndarray:

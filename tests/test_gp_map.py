@@ -111,6 +111,19 @@ def test_cutoff_error_below_1e9(grid):
     assert np.abs(cut.std_grid(True).ravel() - s).max() < 1e-9
 
 
+def test_threads_give_identical_results(grid):
+    rng = np.random.default_rng(11)
+    X, y = rng.uniform(0, 4.6, (400, 2)), rng.uniform(0, 1, 400)
+    one = GpField.from_config(GpMapConfig(threads=1), grid)
+    two = GpField.from_config(GpMapConfig(threads=3), grid)
+    for f in (one, two):
+        f.add(X[:394], y[:394])
+        f.add(X[394:397], y[394:397])  # 394 x 3 x window > the threshold: split over threads
+        f.add(X[397:], y[397:])
+    np.testing.assert_array_equal(one.mean_grid(), two.mean_grid())
+    np.testing.assert_array_equal(one.var_grid(), two.var_grid())
+
+
 def test_planner_api_matches_sklearn(grid):
     rng = np.random.default_rng(5)
     cfg = GpMapConfig()
@@ -289,7 +302,7 @@ def test_fit_kernel_recovers_hyperparameters_and_cli(tmp_path, capsys):
     import json
 
     from tercap_drake.cli import main
-    from tercap_drake.gp_map import fit_kernel
+    from tercap_drake.commands.fit_kernel import fit_kernel
     rng = np.random.default_rng(10)
     n = 300
     X = rng.uniform(0, 3.0, (n, 2))

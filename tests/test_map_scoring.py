@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from tercap_drake.daisy import MOUNT_ANGLES, TRIPODS
-from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-from tercap_drake.map_scoring import arena_mask, blobs, score_map, stiff_cells, walked_mask
-from tercap_drake.scenario import ground_truth, load_scenario, resolve_materials, truth_at
+from tercap_drake.gp_map import GpMapConfig, StiffnessGpMap
+from tercap_drake.map_scoring import (arena_mask, blobs, lawnmower_observations, score_map, stiff_cells,
+                                      walked_mask)
+from tercap_drake.scenario import ground_truth, load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -19,26 +19,8 @@ def truth(scenario):
     return ground_truth(scenario)
 
 
-def lawnmower_footfalls(sc, lane=0.2, step=0.07, noise=0.1, seed=0):
-    """Tripod footfalls of a body walking lanes over the arena; rho = truth (0/1) + noise."""
-    rng = np.random.default_rng(seed)
-    table = resolve_materials(sc)
-    feet = 0.55 * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES)])
-    obs, k = [], 0
-    for j, yl in enumerate(np.arange(0.65, 3.96, lane)):
-        xs = np.arange(0.65, 3.96, step)
-        for x in (xs if j % 2 == 0 else xs[::-1]):
-            for leg in TRIPODS[k % 2]:
-                p = np.array([x, yl]) + feet[leg] + rng.normal(0, 0.02, 2)
-                rho = 0.0 if truth_at(sc, p[0], p[1], table)[1] else 1.0
-                obs.append(Observation(0.75 * k, leg, p[0], p[1],
-                                       float(np.clip(rho + rng.normal(0, noise), 0, 1))))
-            k += 1
-    return obs
-
-
 def test_synthetic_lawnmower_map_finds_every_plate(scenario, truth):
-    obs = lawnmower_footfalls(scenario)
+    obs = lawnmower_observations(scenario)
     mp = StiffnessGpMap(GpMapConfig(), truth.grid)  # thesis defaults: per-leg GPs, combined
     for o in obs:
         mp.push(o)
