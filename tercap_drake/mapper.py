@@ -143,8 +143,10 @@ def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiff
                        cmap: str = "viridis", std_max: float = 1.0) -> None:
     """Draw ``smap.mean`` (0..1) as coloured tiles at height ``z`` under ``path/mean`` and, with
     ``show_std``, ``smap.std`` (0..std_max) under ``path/std`` shifted ``std_offset`` in x (by
-    default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh), so
-    it can be called repeatedly; the current meshes are part of ``meshcat.StaticHtml()``."""
+    default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh, a
+    SetObject), so it can be called repeatedly; the current meshes are part of
+    ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so a
+    replay page shows the last map drawn, not how it grew."""
     x, y = np.asarray(smap.x), np.asarray(smap.y)
     verts, faces = _tile_mesh(x, y, z)
     meshcat.SetTriangleColorMesh(f"{path}/mean", verts, faces, _colors(smap.mean, 0.0, 1.0, cmap))

@@ -282,6 +282,9 @@ def test_push_measurement_filters():
 def test_config_yaml_and_validation():
     cfg = load_typed(GpMapConfig, text="length_scale: 0.2\nnu: 2.5\nper_leg: false\n")
     assert cfg.length_scale == 0.2 and cfg.nu == 2.5 and not cfg.per_leg and cfg.noise == 0.18
+    cfg = load_typed(GpMapConfig, text="latency: 0.05\nthreads: 1\ncombine: equal\n")
+    assert cfg.latency == 0.05 and cfg.threads == 1 and cfg.combine == "equal"
+    assert load_typed(GpMapConfig, text="latency: null\n").latency is None
     d = GpMapConfig()
     assert (d.length_scale, d.nu, d.noise, d.prior_mean, d.per_leg, d.rate_hz) == (0.16, 1.5, 0.18, 1.0, True, 250.0)
     with pytest.raises(ValueError):
