@@ -13,7 +13,7 @@ and the largest differences between the two (mean; std, sklearn's predictive std
 WhiteKernel against ``std_grid(include_noise=True)``). ``map_results`` times the thesis map
 itself (``StiffnessGpMap``: per-leg GPs, 3 footholds on 3 legs, plus the combination).
 
-    python benchmarks/gp_map.py [--reps 25] [--threads 2] > gp_map.json
+    python benchmarks/gp_map.py [--reps 25] [--threads 2] [--sklearn-blas-threads N] > gp_map.json
 
 Prints JSON: {"results": [{"n_obs", "ours_ms", "sklearn_ms", "speedup", "max_abs_diff_mean",
 "max_abs_diff_std"}], "map_results": [...], "peak_memory_mb", "ours_memory_mb", ...}.
@@ -59,19 +59,21 @@ def bench_ours(cfg, grid, X, y, n, reps):
     return median_ms(ts), fields, field_bytes(f)
 
 
-def bench_sklearn(cfg, grid, X, y, n, reps):
+def bench_sklearn(cfg, grid, X, y, n, reps, blas_threads=None):
     from sklearn.gaussian_process import GaussianProcessRegressor
+    from threadpoolctl import threadpool_limits
 
     from tercap_drake.gp_map import sklearn_kernel
     pts = grid.points()
     ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        gp = GaussianProcessRegressor(sklearn_kernel(cfg), optimizer=None, normalize_y=False)
-        gp.fit(X[:n + 3], y[:n + 3] - cfg.prior_mean)
-        m, s = gp.predict(pts, return_std=True)
-        ts.append(time.perf_counter() - t)
-        del gp
+    with threadpool_limits(blas_threads):
+        for _ in range(reps):
+            t = time.perf_counter()
+            gp = GaussianProcessRegressor(sklearn_kernel(cfg), optimizer=None, normalize_y=False)
+            gp.fit(X[:n + 3], y[:n + 3] - cfg.prior_mean)
+            m, s = gp.predict(pts, return_std=True)
+            ts.append(time.perf_counter() - t)
+            del gp
     return median_ms(ts), m + cfg.prior_mean, s
 
 
@@ -101,6 +103,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reps", type=int, default=25, help="updates timed per n (median)")
     ap.add_argument("--threads", type=int, default=2, help="GpMapConfig.threads")
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 300, 1000, 2000])
+    ap.add_argument("--sklearn-blas-threads", type=int, default=None,
+                    help="BLAS threads for scikit-learn (default: the library's own choice)")
     args = ap.parse_args(argv)
     from tercap_drake.gp_map import GpMapConfig
     from tercap_drake.map_scoring import lawnmower_observations
@@ -125,7 +129,7 @@ def main(argv=None) -> int:
     peak_ours = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     results = []
     for n in args.sizes:
-        sk_ms, m, s = bench_sklearn(cfg, grid, X, y, n, 3 if n <= 1000 else 2)
+        sk_ms, m, s = bench_sklearn(cfg, grid, X, y, n, 3 if n <= 1000 else 2, args.sklearn_blas_threads)
         (mean, std), ms = ours[n][1], ours[n][0]
         results.append({"n_obs": n, "ours_ms": round(ms, 3), "sklearn_ms": round(sk_ms, 1),
                         "speedup": round(sk_ms / ms, 1),
@@ -141,6 +145,7 @@ def main(argv=None) -> int:
         "ours_memory_mb": round(ours_bytes / 2 ** 20, 1),
         "grid_cells": int(grid.x.size * grid.y.size),
         "threads": args.threads,
+        "sklearn_blas_threads": args.sklearn_blas_threads,
         "reps": args.reps,
         "loadavg_start_end": [round(load0[0], 2), round(os.getloadavg()[0], 2)],
         "targets": {
