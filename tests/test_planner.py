@@ -1,0 +1,212 @@
+"""CMA-ES planner core and planner LeafSystems (tercap_drake.planner, tercap_drake.planner_system)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from tercap_drake import scenario as scn
+from tercap_drake.gait import GaitConfig, next_step, Follower
+from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.messages import Path
+from tercap_drake.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, WalkState,
+                                  budget_penalty, cell_weights, cut_at, follow_fast, lawnmower_lanes,
+                                  naive_trace, polyline_length)
+from tercap_drake.planner_system import PlannerSystemConfig, make_planner_system
+
+SMALL = """
+arena: {size: [2.0, 2.0], resolution: 0.05}
+default_material: mattress
+start: {xy: [0.5, 0.5], yaw: 0.0}
+"""
+
+
+def small_map(gp: GpMapConfig, n_obs: int, seed: int):
+    """A GP map on a 2 m arena (44 x 44 cells) with random observations of random legs."""
+    sc = scn.parse_scenario(SMALL)
+    m = StiffnessGpMap(gp, scn.map_grid(sc))
+    rng = np.random.default_rng(seed)
+    for i in range(n_obs):
+        x, y = rng.uniform(0.0, 2.0, 2)
+        m.push(Observation(float(i), int(rng.integers(0, 6)), x, y, float(rng.uniform(0, 1))))
+    m.process()
+    return sc, m.snapshot()
+
+
+def random_footholds(rng, k):
+    return rng.uniform(0.3, 1.7, (k, 2)), rng.integers(0, 6, k)
+
+
+@pytest.mark.parametrize("combine,per_leg,adaptive", [("bcm", True, False), ("equal", True, False),
+                                                       ("bcm", True, True), ("bcm", False, False)])
+def test_trace_matches_naive_sklearn_refit(combine, per_leg, adaptive):
+    gp = GpMapConfig(combine=combine, per_leg=per_leg)
+    rng = np.random.default_rng(7)
+    for seed in (1, 2):
+        _, snap = small_map(gp, 90, seed)
+        w = cell_weights(snap, PlannerConfig(objective="adaptive")) if adaptive else None
+        lt = LocalTrace(snap, gp, weights=w)
+        cands = [random_footholds(rng, int(rng.integers(5, 30))) for _ in range(3)]
+        ours = lt.batch(cands)
+        for (xy, legs), v in zip(cands, ours):
+            ref = naive_trace(snap, xy, legs, gp, weights=w)
+            assert abs(v - ref) <= 1e-4 * ref
+        assert lt([], []) == pytest.approx(naive_trace(snap, np.zeros((0, 2)), [], gp, weights=w), rel=1e-9)
+
+
+def test_trace_without_observations_and_batch_consistency():
+    gp = GpMapConfig()
+    sc = scn.parse_scenario(SMALL)
+    from tercap_drake.mapper import prior_map
+    snap = prior_map(gp, scn.map_grid(sc))
+    lt = LocalTrace(snap, gp)
+    rng = np.random.default_rng(3)
+    cands = [random_footholds(rng, 12) for _ in range(4)]
+    batch = lt.batch(cands)
+    for c, v in zip(cands, batch):
+        assert lt(*c) == pytest.approx(v, rel=1e-12)
+        assert v == pytest.approx(naive_trace(snap, *c, gp), rel=1e-4)
+    assert lt.trace0 == pytest.approx(44 * 44)
+
+
+def test_budget_penalty_is_smooth_and_only_beyond_budget():
+    B, w = 1.5, 20.0
+    L = np.linspace(0.0, 3.0, 3001)
+    p = np.array([budget_penalty(x, B, w) for x in L])
+    assert np.all(p[L <= B] == 1.0) and np.all(p[L > B] > 1.0)
+    assert np.all(np.diff(p[L >= B]) > 0)  # grows beyond B: no plateau
+    h = 1e-6  # C1 at B: the slopes on both sides agree (both 0)
+    assert (budget_penalty(B + h, B, w) - 1.0) / h == pytest.approx(0.0, abs=1e-4)
+
+
+def test_fast_follower_matches_next_step():
+    cfg = GaitConfig()
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        n = int(rng.integers(2, 6))
+        nodes = np.column_stack([rng.uniform(0, 2, n), rng.uniform(0, 2, n), np.full(n, rng.uniform(-0.4, 0.4))])
+        pose = (nodes[0, 0] + rng.normal(0, 0.05), nodes[0, 1], rng.normal(0, 0.1))
+        fast = follow_fast(nodes, pose, cfg, settle=False)
+        f, x, y, yaw, ref = Follower(Path.from_array(nodes), 0, False), *pose, []
+        for _ in range(len(fast) + 1):
+            s, t = next_step(f, (x, y, yaw), cfg)
+            if math.hypot(*s) <= 1e-4 and abs(t) <= 1e-4:
+                break
+            nrm = math.hypot(*s)
+            s = s * min(1.0, cfg.max_step / nrm)
+            t = float(np.clip(t, -cfg.max_turn, cfg.max_turn))
+            ref.append((s[0], s[1], t))
+            c, si = math.cos(yaw), math.sin(yaw)
+            x, y, yaw = x + c * s[0] - si * s[1], y + si * s[0] + c * s[1], yaw + t
+        np.testing.assert_allclose(np.array(fast).reshape(-1, 3), np.array(ref).reshape(-1, 3), atol=1e-12)
+
+
+def test_fast_walk_matches_exact_walk_on_smooth_paths():
+    """Same footholds as the controller's own plan() unless a corner is sharper than ~110 deg
+    or the heading must change by more than ~0.15 rad in one step (then plan() shrinks it)."""
+    fast, exact = KinematicGait(), KinematicGait(exact=True)
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        ang = np.cumsum(rng.uniform(-1.2, 1.2, 4))  # corners below 70 degrees
+        xy = np.cumsum(np.column_stack([np.cos(ang), np.sin(ang)]) * rng.uniform(0.3, 0.8, (4, 1)), axis=0)
+        nodes = np.column_stack([np.vstack([[0, 0], xy]) + 2.0, np.full(5, 0.1 * (trial % 2))])
+        state = WalkState((2.0, 2.0, 0.0), swing_tripod=trial % 2)
+        path = Path.from_array(nodes, final=bool(trial % 3))
+        a, sa = fast.walk(path, state)
+        b, sb = exact.walk(path, state)
+        assert a.xy.shape == b.xy.shape and (a.legs == b.legs).all()
+        np.testing.assert_allclose(a.xy, b.xy, atol=1e-9)
+        np.testing.assert_allclose(sa.pose, sb.pose, atol=1e-9)
+        assert sa.swing_tripod == sb.swing_tripod and a.time[-1] == pytest.approx(b.time[-1])
+
+
+def _planner(sc, snap, **kw):
+    cfg = PlannerConfig(iterations=8, **kw)
+    return LocalPlanner(cfg, KinematicGait(), sc.arena.size), WalkState((0.6, 1.0, 0.0)), np.array([1.4, 1.0, 0.0])
+
+
+def test_fixed_seed_reproducible_and_no_pycma_files(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    gp = GpMapConfig()
+    sc, snap = small_map(gp, 60, 4)
+    lp, state, end = _planner(sc, snap)
+    a = lp.plan(snap, state, end)
+    b = lp.plan(snap, state, end)
+    c = lp.plan(snap, state, end, seed=2)
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    assert a.objective == b.objective and not np.array_equal(a.nodes, c.nodes)
+    assert a.evaluations == 1 + 8 * 10 and a.nodes[0, 0] == 0.6 and tuple(a.nodes[-1]) == (1.4, 1.0, 0.0)
+    assert a.objective <= a.trace * budget_penalty(polyline_length(a.nodes), 1.5, 20.0) + 1e-9
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_lanes_and_cut():
+    coarse = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), PlannerConfig().lanes(), 0.6, centred=True)
+    assert coarse[1:, 1].min() == pytest.approx(1.15) and coarse[:, 1].max() == pytest.approx(3.45)
+    fine = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), 0.5, 0.6, centred=False)
+    assert len(np.unique(fine[:, 1])) == 8 and polyline_length(fine) == pytest.approx(30.6)
+    cut = cut_at(fine, 5.0)
+    assert polyline_length(cut) == pytest.approx(5.0)
+
+
+def _system(kind, **planner):
+    sc = scn.load_scenario("majority_mattress")
+    cfg = PlannerSystemConfig(kind=kind, planner=PlannerConfig(iterations=3, **planner),
+                              waypoints=[[1.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+    system = make_planner_system(sc, cfg)
+    ctx = system.CreateDefaultContext()
+    system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([0.6, 0.6, 0.2]))
+    system.GetInputPort("path_progress").FixValue(ctx, [-1.0, 0.0, 1.0])
+    return system, ctx
+
+
+def _at_end(system, ctx, path, done=1.0):
+    end = path.nodes[-1]
+    system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([end.x, end.y, 0.2]))
+    system.GetInputPort("path_progress").FixValue(ctx, [path.id, len(path.nodes) - 1, done])
+    system.ExecuteForcedEvents(ctx)
+    return system.GetOutputPort("path").Eval(ctx)
+
+
+def test_planner_system_replans_on_done_and_stops_at_budget():
+    system, ctx = _system("cmaes", distance_budget=2.5)
+    system.ExecuteForcedEvents(ctx)
+    p1 = system.GetOutputPort("path").Eval(ctx)
+    assert p1.id == 1 and not p1.final and len(p1.nodes) == 5
+    system.ExecuteForcedEvents(ctx)  # not consumed yet: no new path
+    assert system.GetOutputPort("path").Eval(ctx).id == 1
+    p2 = _at_end(system, ctx, p1)                # done flag for the current id
+    assert p2.id == 2
+    p3 = _at_end(system, ctx, p2, done=0.0)      # reached without a done flag (non-final path)
+    assert p3.id == 3
+    paths = [p1, p2, p3]
+    while not paths[-1].final:
+        paths.append(_at_end(system, ctx, paths[-1]))
+        assert paths[-1].id == paths[-2].id + 1
+    walked, pid, finished = system.GetOutputPort("planner_status").Eval(ctx)
+    assert finished == 1.0 and pid == paths[-1].id
+    assert walked + paths[-1].length() == pytest.approx(2.5, abs=1e-6)
+    assert _at_end(system, ctx, paths[-1]).id == paths[-1].id  # nothing after the final path
+
+
+def test_lawnmower_and_waypoint_systems_emit_once():
+    system, ctx = _system("lawnmower", distance_budget=6.0)
+    system.ExecuteForcedEvents(ctx)
+    p = system.GetOutputPort("path").Eval(ctx)
+    assert p.final and p.id == 1 and p.length() == pytest.approx(6.0)
+    assert _at_end(system, ctx, p).id == 1
+    system, ctx = _system("waypoints")
+    system.ExecuteForcedEvents(ctx)
+    p = system.GetOutputPort("path").Eval(ctx)
+    np.testing.assert_allclose(p.as_array(), [[0.6, 0.6, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+    assert p.final
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        PlannerConfig(objective="greedy").validate()
+    with pytest.raises(ValueError):
+        PlannerConfig(seed=0).validate()
+    assert dataclasses.replace(PlannerConfig(), lane_spacing=1.2).lanes() == 1.2
