@@ -117,20 +117,20 @@ def follow_fast(nodes, pose, cfg: GaitConfig, settle: bool = True, max_half_cycl
     call; this is ~1.5 us). Returns a list of (step_x, step_y, turn) in B, clamped like
     ``TripodGait.plan`` clamps a reachable step. ``tests/test_planner.py`` checks it against
     ``next_step`` on random paths."""
-    nodes = [tuple(map(float, n)) for n in nodes]
+    nodes = np.asarray(nodes, float).tolist()
     x, y, yaw = (float(v) for v in pose)
     last, index, out, left = len(nodes) - 1, 0, [], 0
     pos_tol, head_tol, kx, kt = cfg.position_tolerance, cfg.heading_tolerance, cfg.k_px, cfg.k_ptheta
     reach, max_step, max_turn = cfg.max_step / max(kx, 1e-9), cfg.max_step, cfg.max_turn
+    hypot, sqrt, cos, sin, atan2 = math.hypot, math.sqrt, math.cos, math.sin, math.atan2
     done = last < 0
     while len(out) < max_half_cycles:
         sx = sy = turn = 0.0
         if not done:
             while index <= last:
                 nx, ny, nyaw = nodes[index]
-                a = nyaw - yaw
-                if math.hypot(nx - x, ny - y) < pos_tol and (
-                        abs(math.atan2(math.sin(a), math.cos(a))) < head_tol or index < last):
+                if hypot(nx - x, ny - y) < pos_tol and (index < last or nyaw == yaw or abs(
+                        atan2(sin(nyaw - yaw), cos(nyaw - yaw))) < head_tol):
                     index += 1
                 else:
                     break
@@ -138,21 +138,20 @@ def follow_fast(nodes, pose, cfg: GaitConfig, settle: bool = True, max_half_cycl
                 done, index = True, last
             else:
                 tx, ty, tyaw = nodes[index]
-                if math.hypot(tx - x, ty - y) < reach and index < last:
+                if index < last and hypot(tx - x, ty - y) < reach:
                     ux, uy = nodes[index + 1][0] - tx, nodes[index + 1][1] - ty
-                    seg = math.sqrt(ux * ux + uy * uy)
+                    seg = sqrt(ux * ux + uy * uy)
                     if seg > 1e-9:
                         ux, uy = ux / seg, uy / seg
                         wx, wy = tx - x, ty - y
                         b = wx * ux + wy * uy
-                        t = min(seg, -b + math.sqrt(max(b * b - (wx * wx + wy * wy - reach * reach), 0.0)))
+                        t = min(seg, -b + sqrt(max(b * b - (wx * wx + wy * wy - reach * reach), 0.0)))
                         tx, ty, tyaw = tx + t * ux, ty + t * uy, nodes[index + 1][2]
                     index += 1
                 ex, ey = tx - x, ty - y
-                c, s = math.cos(-yaw), math.sin(-yaw)
+                c, s = cos(-yaw), sin(-yaw)
                 sx, sy = kx * (c * ex - s * ey), kx * (s * ex + c * ey)
-                a = tyaw - yaw
-                turn = kt * math.atan2(math.sin(a), math.cos(a))
+                turn = 0.0 if tyaw == yaw else kt * atan2(sin(tyaw - yaw), cos(tyaw - yaw))
         if math.hypot(sx, sy) > 1e-4 or abs(turn) > 1e-4:
             left = 2 if settle else 0
         elif left > 0:
@@ -397,8 +396,9 @@ class LocalTrace:
     def _windows(self, Z: np.ndarray):
         """Kernel windows (F, w, w) float32 around points Z, and their origins (rows, cols)."""
         hw, res, ls = self.hw, self.res, self.ls
-        r = np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw
-        c = np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw
+        w = 2 * hw + 1  # (a point off the map gets the nearest window on the padded grid)
+        r = np.clip(np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw, 0, self.var.shape[1] - w)
+        c = np.clip(np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw, 0, self.var.shape[2] - w)
         off = np.arange(2 * hw + 1)
         dy = ((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]).astype(np.float32) / np.float32(ls)
         dx = ((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]).astype(np.float32) / np.float32(ls)
@@ -526,9 +526,10 @@ def naive_trace(smap: StiffnessMap, xy, legs, gp: GpMapConfig | None = None, wei
 
 # ------------------------------------------------------------------------- paths and penalty
 
-def budget_penalty(length: float, budget: float, weight: float) -> float:
-    """1 up to the budget, then 1 + weight ((length - budget) / budget)^2: smooth (C1), no plateau."""
-    over = max(0.0, length - budget) / budget
+def budget_penalty(length, budget: float, weight: float):
+    """1 up to the budget, then 1 + weight ((length - budget) / budget)^2: smooth (C1), no
+    plateau. ``length`` may be an array."""
+    over = np.maximum(np.asarray(length, float) - budget, 0.0) / budget
     return 1.0 + weight * over * over
 
 
@@ -599,18 +600,22 @@ class LocalPlanner:
         self.hi = np.asarray(arena_size, float) - cfg.body_margin
 
     def nodes(self, x, start, end, budget: float) -> np.ndarray:
+        """Path nodes (N, 3) of candidate x; ``x`` (P, 2 nodes) gives (P, N, 3)."""
         s, e = np.asarray(start, float)[:2], np.asarray(end, float)
         dv = e[:2] - s
         L = math.hypot(*dv)
         u = dv / L if L > 1e-9 else np.array([math.cos(e[2]), math.sin(e[2])])
         v = np.array([-u[1], u[0]])
         m = self.cfg.nodes
-        x = np.asarray(x, float).reshape(m, 2)
+        X = np.asarray(x, float)
+        x3 = X.reshape(-1, m, 2)
         f = (np.arange(m) + 1.0) / (m + 1)
-        mid = s + f[:, None] * dv + 0.5 * budget * (x[:, :1] * u + x[:, 1:] * v)
+        mid = s + f[:, None] * dv + 0.5 * budget * (x3[..., :1] * u + x3[..., 1:] * v)
         mid = np.clip(mid, self.lo, self.hi)
-        xy = np.vstack([s, mid, e[:2]])
-        return np.column_stack([xy, np.full(len(xy), e[2])])
+        P = len(x3)
+        xy = np.concatenate([np.broadcast_to(s, (P, 1, 2)), mid, np.broadcast_to(e[:2], (P, 1, 2))], axis=1)
+        out = np.concatenate([xy, np.full((P, m + 2, 1), e[2])], axis=2)
+        return out if X.ndim > 1 else out[0]
 
     def plan(self, smap: StiffnessMap, state: WalkState, end, budget: float | None = None,
              seed: int | None = None) -> LocalPlan:
@@ -626,14 +631,14 @@ class LocalPlanner:
             obj = LocalTrace(smap, self.gp, box, cell_weights(smap, cfg), cfg.cell_tol, cfg.obs_tol)
 
             def evaluate(X):
-                N = [self.nodes(x, start, end, B) for x in X]
+                N = self.nodes(np.asarray(X), start, end, B)
                 walks = self.walker.walk_many(N, state)
                 tr = obj.batch([(fh.xy, fh.legs) for fh, _ in walks])
-                pen = np.array([budget_penalty(polyline_length(n), B, cfg.penalty_weight) for n in N])
-                return tr * pen, tr
+                length = np.hypot(*np.moveaxis(np.diff(N[..., :2], axis=1), -1, 0)).sum(axis=1)
+                return tr * budget_penalty(length, B, cfg.penalty_weight), tr
 
             x0 = np.zeros(2 * cfg.nodes)
-            f0, t0 = evaluate([x0])
+            f0, t0 = evaluate(x0[None])
             opts = {"popsize": cfg.population, "maxiter": cfg.iterations, "bounds": [-1.0, 1.0],
                     "seed": cfg.seed if seed is None else seed, "verbose": -9, "verb_log": 0, "verb_disp": 0}
             es = cma.CMAEvolutionStrategy(x0, cfg.sigma0, opts)
