@@ -246,14 +246,20 @@ class KinematicGait:
         td = self._T0 + allst[:, 0, None, None] * self._Tx + allst[:, 1, None, None] * self._Ty
         for j in np.nonzero(allst[:, 2] != 0.0)[0] if self._affine else range(len(allst)):
             td[j] = self.gait.touchdown_targets(np.array([allst[j, 0], allst[j, 1], 0.0]), allst[j, 2])[:, :2]
-        poses = np.empty((len(allst), 3))
-        for a, b in zip(bounds[:-1], bounds[1:]):  # integrate the base pose along each run
-            yaw = yaw0 + np.cumsum(allst[a:b, 2])
-            ya = np.concatenate([[yaw0], yaw[:-1]])
-            c, s = np.cos(ya), np.sin(ya)
-            poses[a:b, 0] = x0 + np.cumsum(c * allst[a:b, 0] - s * allst[a:b, 1])
-            poses[a:b, 1] = y0 + np.cumsum(s * allst[a:b, 0] + c * allst[a:b, 1])
-            poses[a:b, 2] = yaw
+        # Integrate the base pose along each run (cumulative sums restarted at each run).
+        starts = np.unique(bounds[:-1][bounds[:-1] < len(allst)])
+        first = np.zeros(len(allst), bool)
+        first[starts] = True
+        run = np.cumsum(first) - 1
+
+        def restart(v):
+            cs = np.cumsum(v)
+            return cs - (cs - v)[starts][run]
+        yaw = yaw0 + restart(allst[:, 2])
+        ya = yaw - allst[:, 2]
+        c, s = np.cos(ya), np.sin(ya)
+        poses = np.column_stack([x0 + restart(c * allst[:, 0] - s * allst[:, 1]),
+                                 y0 + restart(s * allst[:, 0] + c * allst[:, 1]), yaw])
         swings = np.concatenate([(state.swing_tripod + 1 + np.arange(len(r))) % 2 for r in runs]).astype(int)
         fh_all = self._footholds(np.vstack([[x0, y0, yaw0], poses]), td, swings, 0.0)
         out = []
@@ -451,21 +457,21 @@ class LocalTrace:
         if not real:
             return parts
         Kw, R, Cc = self._windows(np.concatenate([groups[c][i] for i, c in real]))
-        pos, w = 0, Kw.shape[1]
-        for i, c in real:
-            k = len(groups[c][i])
-            rs, cs = R[pos:pos + k], Cc[pos:pos + k]
-            r0, c0 = rs.min(), cs.min()
-            S = np.zeros((k, rs.max() - r0 + w, cs.max() - c0 + w), np.float32)
-            for j in range(k):
-                S[j, rs[j] - r0:rs[j] - r0 + w, cs[j] - c0:cs[j] - c0 + w] = Kw[pos + j]
-            h, wd = S.shape[1:]
+        w = Kw.shape[1]
+        ks = np.array([len(groups[c][i]) for i, c in real])
+        st = np.concatenate([[0], np.cumsum(ks)[:-1]])
+        bounds = np.column_stack([np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st),
+                                  np.maximum.reduceat(R, st) + w, np.maximum.reduceat(Cc, st) + w]).tolist()
+        near = [np.nonzero(keep[i, c, :self.n_near[i]])[0] for i, c in real]
+        for b, ((i, c), (r0, c0, r1, c1), p) in enumerate(zip(real, bounds, near)):
+            k, pos = int(ks[b]), int(st[b])
+            S = np.zeros((k, r1 - r0, c1 - c0), np.float32)
+            for j, (rr, cc) in enumerate(zip(R[pos:pos + k] - r0, Cc[pos:pos + k] - c0)):
+                S[j, rr:rr + w, cc:cc + w] = Kw[pos + j]
             T = M[i, c, :k, :k] @ S.reshape(k, -1)
-            p = np.nonzero(keep[i, c, :self.n_near[i]])[0]
             if len(p):
-                T += M[i, c][:k, K + p] @ self.KXR[i][p, r0:r0 + h, c0:c0 + wd].reshape(len(p), -1)
-            parts[c].append((i, (r0, c0, np.einsum("ij,ij->j", T, T).reshape(h, wd))))
-            pos += k
+                T += M[i, c][:k, K + p] @ self.KXR[i][p, r0:r1, c0:c1].reshape(len(p), -1)
+            parts[c].append((i, (r0, c0, np.einsum("ij,ij->j", T, T).reshape(r1 - r0, c1 - c0))))
         return parts
 
     def _combine(self, parts) -> float:
@@ -571,8 +577,10 @@ def lawnmower_lanes(size, start, spacing: float, margin: float, centred: bool) -
         ys = np.linspace(lo, hi, n)
     gap = (ys[-1] - ys[0]) / (len(ys) - 1) if len(ys) > 1 else 1.0
     corner = (0 if sx < W / 2 else 1, 0 if sy < H / 2 else 1)
-    nodes = lawnmower(margin, W - margin, ys[0], ys[-1] + 1e-12, gap, start_corner=corner, heading=yaw)
-    return np.vstack([[sx, sy, yaw], nodes])
+    nodes = np.vstack([[sx, sy, yaw], lawnmower(margin, W - margin, ys[0], ys[-1] + 1e-12, gap,
+                                                 start_corner=corner, heading=yaw)])
+    keep = np.concatenate([[True], np.hypot(*np.diff(nodes[:, :2], axis=0).T) > 1e-9])
+    return nodes[keep]
 
 
 # ------------------------------------------------------------------------- CMA-ES core

@@ -122,6 +122,17 @@ def test_fast_walk_matches_exact_walk_on_smooth_paths():
         assert sa.swing_tripod == sb.swing_tripod and a.time[-1] == pytest.approx(b.time[-1])
 
 
+def test_walk_many_equals_single_walks():
+    walker, rng = KinematicGait(), np.random.default_rng(0)
+    paths = [np.array([[1, 1, 0], [1 + rng.uniform(0, 1), 1 + rng.uniform(-1, 1), 0], [2, 1, 0]]) for _ in range(6)]
+    paths.insert(2, np.array([[1.0, 1.0, 0.0]]))  # already there: no half cycle at all
+    for nodes, (fh, st) in zip(paths, walker.walk_many(paths, WalkState((1.0, 1.0, 0.0)))):
+        (one, st1), = walker.walk_many([nodes], WalkState((1.0, 1.0, 0.0)))
+        np.testing.assert_allclose(fh.xy, one.xy, atol=1e-12)
+        np.testing.assert_allclose(fh.poses, one.poses, atol=1e-12)
+        assert st.swing_tripod == st1.swing_tripod and fh.distance == pytest.approx(one.distance)
+
+
 def _planner(sc, snap, **kw):
     cfg = PlannerConfig(iterations=8, **kw)
     return LocalPlanner(cfg, KinematicGait(), sc.arena.size), WalkState((0.6, 1.0, 0.0)), np.array([1.4, 1.0, 0.0])
