@@ -5,7 +5,8 @@ Stage: robot description. ``python -m tercap_drake.daisy_model`` regenerates
 model and `tercap_drake.daisy` can never drift apart.
 
 Bodies: a floating ``chassis`` and per leg ``L{n}_coxa`` (after J1), ``L{n}_femur`` (after J2)
-and ``L{n}_tibia`` (after J3, carrying the 0.05 m sphere foot ``L{n}_foot``). Each HRDF element's
+and ``L{n}_tibia`` (after J3, carrying the 0.05 m sphere foot ``L{n}_foot`` and, for deep
+sinkage into soft ground, a 0.15 m collision cylinder ``L{n}_shank`` along the lower shank). Each HRDF element's
 mass sits on the body that carries it; inertias are those of the element masses treated as small
 solid spheres (HEBI publishes masses and centres, not inertias). At q = 0 every body frame is
 aligned with the chassis and placed on its joint axis.
@@ -31,6 +32,8 @@ DEFAULT_KP = (1000,2500,1000)   # N·m/rad per joint of a leg (J1, J2, J3)
 DEFAULT_KD = (6,15,6)         # N·m·s/rad
 ELEMENT_RADIUS = 0.03                # solid-sphere radius for element inertias
 
+SHANK_RADIUS = 0.02                  # collision cylinder of the lower shank [m]
+SHANK_LENGTH = 0.15
 CHASSIS_SIZE = (0.36, 0.26, 0.12)    # collision/visual box of the chassis [m]
 CHASSIS_BOX_Z = 0.03                 # box centre height above the mount plane [m]
 HRDF_BODY = (5.0, (0.050, 0.0, 0.075))   # Daisy.hrdf chassis rigid body
@@ -145,6 +148,14 @@ def generate_sdf() -> str:
                 out.append(_visual(f"L{n}_foot_visual", [*(p_foot - o), 0, 0, 0], sph, [0.1, 0.1, 0.1, 1]).rstrip("\n"))
                 out.append(f'      <collision name="L{n}_foot">\n        <pose>{_fmt(p_foot - o)} 0 0 0</pose>\n'
                            f"        <geometry>{sph}</geometry>\n      </collision>")
+                # The lower shank: a leg that sinks deeper than its foot ball (soft ground)
+                # meets the terrain with its shank too, as a real Daisy leg does.
+                u = R @ np.array([-1.0, 0.0, 0.0])
+                centre = p_foot + 0.5 * SHANK_LENGTH * u - o
+                pitch, yaw = np.arctan2(np.hypot(u[0], u[1]), u[2]), np.arctan2(u[1], u[0])
+                cyl = f"<cylinder><radius>{SHANK_RADIUS}</radius><length>{SHANK_LENGTH}</length></cylinder>"
+                out.append(f'      <collision name="L{n}_shank">\n        <pose>{_fmt([*centre, 0.0, pitch, yaw])}</pose>\n'
+                           f"        <geometry>{cyl}</geometry>\n      </collision>")
                 frames.append(f'    <frame name="L{n}_foot_center" attached_to="L{n}_tibia">\n'
                               f'      <pose relative_to="L{n}_tibia">{_fmt(p_foot - o)} 0 0 0</pose>\n    </frame>')
             out.append("    </link>")

@@ -199,7 +199,7 @@ class FootfallRecorder:
         else:
             self._head[leg] = _Node(t, z, fz, phase, h, h.n + 1)
 
-    def finish(self, leg: int):
+    def finish(self, leg: int, ended_by: str = "TKO"):
         """Close the leg's recording; returns its FootfallSequence (next id) or None if none was open."""
         if not self._open[leg]:
             return None
@@ -212,7 +212,8 @@ class FootfallRecorder:
         a = np.array(rows, float).reshape(-1, 4)
         msg = FootfallSequence(id=self.next_id, leg=leg, sequence=self.sequence[leg], R=self.R[leg],
                                t=frozen_array(a[:, 0]), z=frozen_array(a[:, 1]),
-                               fz=frozen_array(a[:, 2]), phase=frozen_array(a[:, 3], int))
+                               fz=frozen_array(a[:, 2]), phase=frozen_array(a[:, 3], int),
+                               ended_by=ended_by, touchdown_observed=not self._skip_lnd[leg])
         self.next_id += 1
         self._head[leg] = None
         self._open[leg] = False
@@ -224,7 +225,8 @@ def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
     """Step the phases and record: returns ``(new_phase, finished sequences)``; mutates
     ``recorder``. ``p_MF`` and ``F_B`` are 18-vectors (6x3 leg-major)."""
     new, landed, ended, missed = efsm_step(phase, contact, opposite)
-    finished = [m for m in (recorder.finish(i) for i in ended) if m is not None]
+    finished = [m for m in (recorder.finish(i, "TKO" if new[i] == TKO else "lift_off") for i in ended)
+                if m is not None]
     for i in range(NUM_LEGS):
         if i in missed:
             recorder.mark_unseen_touchdown(i)

@@ -12,9 +12,19 @@ solution at both ends of the stance). Intermediate nodes are passed without stop
 node is closer than one full step, the target slides along the path to the next segment.
 
 Timing. The thesis gives T = 1.5 s, dt = 1/240 s and n = 120 points per swing, while its own
-eq. 15 n = T / (2 dt) gives 180. We read T as the full gait cycle (each tripod swings once), so
-a swing lasts T/2 = 0.75 s and has n = T / (2 dt) = 180 control points at dt; an optional
-double-support time can be added after each swing. All three are configurable; n is derived.
+eq. 15 n = T / (2 dt) gives 180, and its Check 2 (5.4.2) calls 1.5 s the period of *half* a gait
+cycle. We keep eq. 15: a swing has n = T / (2 dt) = 180 points (0.75 s), and each swing is
+followed by a weight shift of ``double_support`` = 0.75 s with all six feet down, so a half cycle
+lasts the 1.5 s of Check 2. T, dt, the clearance c and the shift are configurable; n is derived.
+
+Weight shift. A blind robot on soft ground cannot know where the surface is, and a tripod that
+lifts off while carrying its share of the body hands its load over in a jolt that bounces the
+body on the soft terrain. So, like a careful walker, the landing tripod touches down
+``shift_height`` above its stance height and, during the double support, sinks to it while the
+other tripod rises by ``lift_height`` (more than a foot sinks into the softest preset, so it
+really leaves the ground), handing over the load smoothly (smoothstep profile).
+This is the EFSM's LND phase (thesis 5.3.5): the stance leg's force grows from touch-down to
+full weight acceptance quasi-statically, which is what the stiffness regression wants.
 
 Swing trajectory. The thesis' eq. 16-19 carry typos (eq. 17 reads ``r (t - cos t)``). We use the
 true cycloid, for phase s in [0, 1]:
@@ -44,7 +54,9 @@ from tercap_drake.messages import Path
 class GaitConfig:
     period: float = 1.5              # T: full gait cycle [s] (both tripods swing once)
     dt: float = 1.0 / 240.0          # control period [s]
-    double_support: float = 0.0      # extra all-feet-down time after each swing [s]
+    double_support: float = 0.75     # weight-shift time after each swing, all feet down [s]
+    shift_height: float = 0.03       # touch-down height above the stance height [m]
+    lift_height: float = 0.07        # how far the unloading tripod rises in the weight shift [m]
     clearance: float = 0.06          # c: swing apex above the stance height [m]
     k_px: float = 1.0                # step gain (eq. 13)
     k_ptheta: float = 1.0            # turn gain (eq. 14)
@@ -91,6 +103,14 @@ class HalfCycle:
     turn: float               # body rotation over the half cycle [rad]
     p_start: np.ndarray       # foot positions in B at s = 0 (6x3)
     p_touchdown: np.ndarray   # swing feet targets in B at s = 1 (6x3; stance rows unused)
+    handover: bool = True     # during the weight shift the stance tripod rises (False: settle)
+    skip_swing: bool = False  # a settle half cycle only lowers the raised tripod
+
+
+def smoothstep(u: float) -> tuple[float, float]:
+    """3u^2 - 2u^3 and its slope: 0 -> 1 with zero velocity at both ends."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
 
 
 class TripodGait:
@@ -107,13 +127,18 @@ class TripodGait:
         return (p0 - s * step_B) @ _rot2(-s * turn).T
 
     def touchdown_targets(self, step_B: np.ndarray, turn: float) -> np.ndarray:
-        return self.neutral @ _rot2(0.5 * turn).T + 0.5 * step_B
+        p = self.neutral @ _rot2(0.5 * turn).T + 0.5 * step_B
+        p[:, 2] += self.config.shift_height
+        return p
 
     def reachable(self, plan: HalfCycle) -> bool:
         swing = d.TRIPODS[plan.swing_tripod]
-        for s in (0.0, 1.0):
-            p = self.stance_position(plan.p_start, plan.step_B, plan.turn, s)
-            p[list(swing)] = plan.p_touchdown[list(swing)] if s == 1.0 else plan.p_start[list(swing)]
+        for s in (0.0, 1.0, 2.0):
+            if s == 2.0:
+                p = self.shift_feet(plan, 1.0)[0]
+            else:
+                p = self.stance_position(plan.p_start, plan.step_B, plan.turn, s)
+                p[list(swing)] = plan.p_touchdown[list(swing)] if s == 1.0 else plan.p_start[list(swing)]
             for leg in range(d.NUM_LEGS):
                 try:
                     d.leg_ik(leg, p[leg])
@@ -151,6 +176,49 @@ class TripodGait:
             dp[leg] = (b - a) * dchi
             dp[leg, 2] += cfg.clearance * dh
         return p, dp
+
+    def shift_feet(self, plan: HalfCycle, u: float) -> tuple[np.ndarray, np.ndarray]:
+        """Foot positions in B and rates d/du during the weight shift, u in [0, 1]: the landed
+        tripod sinks to the stance height, the other rises by lift_height (unless the plan only
+        settles the raised tripod back down)."""
+        if plan.skip_swing:
+            p = plan.p_start.copy()
+        else:
+            p, _ = self.feet(plan, 1.0)
+        dp = np.zeros_like(p)
+        f, df = smoothstep(u)
+        z_stance = self.neutral[0, 2]
+        for leg in d.TRIPODS[plan.swing_tripod]:
+            drop = z_stance - p[leg, 2]
+            p[leg, 2] += drop * f
+            dp[leg, 2] = drop * df
+        if plan.handover:
+            rise = self.config.lift_height
+            for leg in d.TRIPODS[1 - plan.swing_tripod]:
+                p[leg, 2] += rise * f
+                dp[leg, 2] = rise * df
+        return p, dp
+
+    def targets(self, plan: HalfCycle, tau: float) -> tuple[np.ndarray, np.ndarray]:
+        """Foot positions in B and velocities [m/s] at time ``tau`` into the half cycle."""
+        cfg = self.config
+        t_swing = cfg.swing_points * cfg.dt
+        t_shift = cfg.double_support
+        if tau < t_swing and not plan.skip_swing:
+            p, dp = self.feet(plan, tau / t_swing)
+            return p, dp / t_swing
+        if t_shift <= 0.0:
+            return (plan.p_start.copy() if plan.skip_swing else self.feet(plan, 1.0)[0]), np.zeros((6, 3))
+        p, dp = self.shift_feet(plan, (tau - t_swing) / t_shift)
+        return p, dp / t_shift
+
+    def end_of(self, plan: HalfCycle) -> np.ndarray:
+        cfg = self.config
+        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support)[0]
+
+    def settle(self, swing_tripod: int, p_now: np.ndarray) -> HalfCycle:
+        """A half cycle without a swing that brings the raised tripod back down to stance."""
+        return HalfCycle(swing_tripod, np.zeros(3), 0.0, p_now, p_now, handover=False, skip_swing=True)
 
     def joints(self, p_BF: np.ndarray, dp_BF_dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions (IK, clamped) and velocities (J^-1 pdot) for foot targets."""
@@ -237,6 +305,7 @@ class _GaitState:
     follower: Follower = dataclasses.field(default_factory=Follower)
     last_path_id: int = -1
     settle_cycles: int = 0           # neutralising half cycles still owed after stopping
+    raised: bool = False             # a tripod hovers shift_height up after its handover
     half_cycles: int = 0
 
     def __deepcopy__(self, memo):
@@ -260,13 +329,13 @@ class TripodGaitController(LeafSystem):
         self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(Path(())))
         self._X = self.DeclareAbstractInputPort("X_MB", AbstractValue.Make(RigidTransform()))
         q0 = self.core.q_neutral
-        self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(d.NUM_JOINTS), np.zeros(6), [0.0, -1.0], [-1.0, 0.0, 1.0]]))
+        self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(d.NUM_JOINTS), np.zeros(6), [0.0, -1.0], [-1.0, 0.0, 1.0], [0.0]]))
         standing = HalfCycle(1, np.zeros(3), 0.0, self.core.neutral, self.core.neutral)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
             _GaitState(tick=self.config.half_cycle_ticks, half_cycle=standing, swing_tripod=1)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.config.dt, 0.0, self._Update)
         self.DeclareVectorOutputPort("desired_state", 2 * d.NUM_JOINTS, self.CalcDesiredState,
-                                     prerequisites_of_calc={self.xd_ticket()})
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort("gait_phase", 6, lambda c, o: o.SetFromVector(self._disc(c)[36:42]),
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("gait_progress", 2, lambda c, o: o.SetFromVector(self._disc(c)[42:44]),
@@ -278,7 +347,38 @@ class TripodGaitController(LeafSystem):
         return context.get_discrete_state(self._xd).value()
 
     def CalcDesiredState(self, context, output: BasicVector):
-        output.SetFromVector(self._disc(context)[:36])
+        # First-order hold between control ticks: q_d advances with v_d, so the joint PD sees a
+        # smooth reference even when the plant's step does not divide the control period
+        # (a plain zero-order hold puts torque spikes into the measured efforts).
+        x = self._disc(context)
+        tau = min(max(context.get_time() - x[47], 0.0), self.config.dt)  # x[47]: tick time
+        output.SetFromVector(np.concatenate([x[:18] + tau * x[18:36], x[18:36]]))
+
+    def _next_half_cycle(self, gs: "_GaitState", pose) -> bool:
+        """Choose what follows a finished half cycle; False means stand still."""
+        cfg = self.config
+        p_now = self.core.end_of(gs.half_cycle)
+        step, turn = next_step(gs.follower, pose, cfg)
+        moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4
+        if moving:
+            gs.settle_cycles = 2  # afterwards two zero steps bring both tripods back to neutral
+        if moving or gs.settle_cycles > 0:
+            if not moving:
+                gs.settle_cycles -= 1
+            gs.swing_tripod = 1 - gs.swing_tripod
+            gs.half_cycle = self.core.plan(gs.swing_tripod, p_now, step, turn)
+            gs.tick = 0
+            gs.raised = cfg.shift_height > 0
+        elif gs.raised:
+            # The tripod that took over the load last is stance; the other one still hovers
+            # shift_height up: lower it so the robot stands on all six feet.
+            gs.half_cycle = self.core.settle(1 - gs.swing_tripod, p_now)
+            gs.tick = cfg.swing_points
+            gs.raised = False
+        else:
+            return False
+        gs.half_cycles += 1
+        return True
 
     def _Update(self, context, state):
         cfg = self.config
@@ -288,42 +388,29 @@ class TripodGaitController(LeafSystem):
             gs.follower = Follower(path, 0, False)
             gs.last_path_id = path.id
         standing = False
-        if gs.tick >= cfg.half_cycle_ticks and context.get_time() + 1e-9 < cfg.start_delay:
-            standing = True
-        elif gs.tick >= cfg.half_cycle_ticks:
-            p_start = self.core.feet(gs.half_cycle, 1.0)[0]
-            step, turn = next_step(gs.follower, planar_pose(self._X.Eval(context)), cfg)
-            moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4
-            if moving:
-                gs.settle_cycles = 2  # then two zero steps bring both tripods back to neutral
-            if moving or gs.settle_cycles > 0:
-                if not moving:
-                    gs.settle_cycles -= 1
-                gs.swing_tripod = 1 - gs.swing_tripod
-                gs.half_cycle = self.core.plan(gs.swing_tripod, p_start, step, turn)
-                gs.tick = 0
-                gs.half_cycles += 1
-            else:
+        if gs.tick >= cfg.half_cycle_ticks:
+            if context.get_time() + 1e-9 < cfg.start_delay:
                 standing = True
+            else:
+                standing = not self._next_half_cycle(gs, planar_pose(self._X.Eval(context)))
         xd = state.get_mutable_discrete_state(self._xd).get_mutable_value()
+        plan = gs.half_cycle
         if standing:
-            p, dp = self.core.feet(gs.half_cycle, 1.0)
-            q, _ = self.core.joints(p, np.zeros((6, 3)))
+            q, _ = self.core.joints(self.core.end_of(plan), np.zeros((6, 3)))
             xd[:36] = np.concatenate([q, np.zeros(d.NUM_JOINTS)])
             xd[36:42] = 0.0
             xd[42:44] = [0.0, -1.0]
         else:
-            n_swing = cfg.swing_points
-            s = min(gs.tick / n_swing, 1.0)
-            p, dp_ds = self.core.feet(gs.half_cycle, s)
-            rate = 1.0 / (n_swing * cfg.dt) if gs.tick < n_swing else 0.0
-            q, v = self.core.joints(p, dp_ds * rate)
+            tau = gs.tick * cfg.dt
+            p, dp = self.core.targets(plan, tau)
+            q, v = self.core.joints(p, dp)
             xd[:36] = np.concatenate([q, v])
             phase = np.zeros(6)
-            if gs.tick < n_swing:
-                phase[list(d.TRIPODS[gs.half_cycle.swing_tripod])] = 1.0
+            if gs.tick < cfg.swing_points and not plan.skip_swing:
+                phase[list(d.TRIPODS[plan.swing_tripod])] = 1.0
             xd[36:42] = phase
-            xd[42:44] = [s, gs.half_cycle.swing_tripod]
+            xd[42:44] = [gs.tick / cfg.half_cycle_ticks, plan.swing_tripod]
             gs.tick += 1
+        xd[47] = context.get_time()
         f = gs.follower
         xd[44:47] = [gs.last_path_id, f.index, 1.0 if (f.done and standing) or f.path is None else 0.0]

@@ -93,6 +93,9 @@ class FootfallSequence(Message):
     Samples (equal length): time ``t`` [s], map-frame foot height ``z`` [m] (sphere centre),
     normal GRF ``fz`` [N] in B, and the leg's ``phase`` (LND or WAS) at each sample.
     ``R`` is the footfall location in M (x, y, z) latched at landing (thesis Table 4).
+    ``ended_by`` is "TKO" for the regular WAS -> TKO end and "lift_off" when the foot left the
+    ground early (a recovery edge); ``touchdown_observed`` is False when the EFSM never saw the
+    foot in the air before this stance (then no LND samples were recorded).
     """
     id: int
     leg: int
@@ -102,6 +105,8 @@ class FootfallSequence(Message):
     z: np.ndarray
     fz: np.ndarray
     phase: np.ndarray
+    ended_by: str = "TKO"
+    touchdown_observed: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

@@ -51,9 +51,39 @@ def walk_top_view(path_png, scenario, commanded: np.ndarray, walked: np.ndarray,
                   scale=30, width=0.003, color="tab:red", alpha=0.6)
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or "Walked vs commanded base path")
+    return save(fig, path_png)
+
+
+def save(fig, path_png) -> pathlib.Path:
+    """Write a figure as PNG (creating the folder) and close it."""
     path_png = pathlib.Path(path_png)
     path_png.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path_png, dpi=110)
     plt.close(fig)
     return path_png
+
+
+def footfall_map(path_png, scenario, rows, walked: np.ndarray | None = None, title: str = "") -> pathlib.Path:
+    """Footfalls coloured by stiffness score over the ground truth (thesis Fig 25)."""
+    from tercap_drake.meshcat_markers import rho_color
+
+    fig, ax = plt.subplots(figsize=(6.8, 6.4))
+    draw_terrain(ax, scenario, alpha=0.35)
+    if walked is not None and len(walked):
+        ax.plot(walked[:, 0], walked[:, 1], "-", color="0.3", lw=0.8, alpha=0.6, label="chassis path")
+    acc = [r for r in rows if r["accepted"]]
+    rej = [r for r in rows if not r["accepted"]]
+    if acc:
+        ax.scatter([r["x"] for r in acc], [r["y"] for r in acc], s=22, marker="s",
+                   c=[rho_color(r["rho"]) for r in acc], edgecolors="k", linewidths=0.3,
+                   label=f"accepted footfalls ({len(acc)})")
+    if rej:
+        ax.scatter([r["x"] for r in rej], [r["y"] for r in rej], s=14, marker="x", c="0.5",
+                   linewidths=0.8, label=f"rejected ({len(rej)})")
+    # Colour key for rho.
+    for rho, lab in ((0.0, "rho = 0 (rigid)"), (0.5, "rho = 0.5"), (1.0, "rho = 1 (mattress)")):
+        ax.scatter([], [], s=22, marker="s", c=[rho_color(rho)], edgecolors="k", linewidths=0.3, label=lab)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    ax.set_title(title or "Footfall stiffness scores over the ground truth")
+    return save(fig, path_png)

@@ -2,21 +2,55 @@
 
 Stage: configuration. ``tercap <command> --config FILE`` loads a :class:`RunConfig`; every key
 is optional and defaults to the thesis' values. Unknown keys and wrong types are errors naming
-the key (``tercap_drake.config.load_typed``).
+the key (``tercap_drake.config.load_typed``). ``docs/configuration.md`` lists every key.
 """
 
 import dataclasses
 
-from tercap_drake.config import load_typed
+from tercap_drake.config import ConfigError, load_typed
+from tercap_drake.contact import ContactConfig, ContactSensorConfig
+from tercap_drake.efsm import EfsmConfig
 from tercap_drake.gait import GaitConfig
+from tercap_drake.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
 from tercap_drake.sim_robot import SimConfig
+from tercap_drake.stiffness import StiffnessExtractorConfig
+
+LOCALISATION_SOURCES = ("camera", "odometry", "truth")
+
+
+@dataclasses.dataclass
+class PerceptionConfig:
+    """Perception stack (thesis 5.1-5.4). ``localisation``: ``camera`` is the tracked-camera frame
+    chain of eq. 1 (in simulation the camera pose comes from the plant, with the noise and drift of
+    ``camera``), ``odometry`` the vision-denied leg odometry with the IMU orientation, ``truth`` the
+    simulator's pose (no localisation error at all)."""
+    localisation: str = "camera"
+    frames: LocalisationConfig = dataclasses.field(default_factory=LocalisationConfig)
+    camera: TrackingCameraConfig = dataclasses.field(default_factory=TrackingCameraConfig)
+    odometry: LegOdometryConfig = dataclasses.field(default_factory=LegOdometryConfig)
+    contact: ContactConfig = dataclasses.field(default_factory=lambda: ContactConfig(
+        mode="grf", hysteresis=True, f_on=8.0, f_off=4.0))
+    contact_sensor: ContactSensorConfig = dataclasses.field(default_factory=ContactSensorConfig)
+    efsm: EfsmConfig = dataclasses.field(default_factory=EfsmConfig)
+    extractor: StiffnessExtractorConfig = dataclasses.field(default_factory=StiffnessExtractorConfig)
 
 
 @dataclasses.dataclass
 class RunConfig:
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
+    perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
+
+    def validate(self) -> "RunConfig":
+        if self.perception.localisation not in LOCALISATION_SOURCES:
+            raise ConfigError(f"perception.localisation: '{self.perception.localisation}' is not one of "
+                              f"{', '.join(LOCALISATION_SOURCES)}")
+        if self.perception.contact.mode not in ("grf", "sensor"):
+            raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
+        # The extractor's duration check follows the gait's half cycle (Check 2).
+        self.perception.extractor.half_cycle = self.gait.period / 2 + self.gait.double_support
+        return self
 
 
 def load_run_config(path=None) -> RunConfig:
-    return load_typed(RunConfig, path=path) if path else RunConfig()
+    return (load_typed(RunConfig, path=path) if path else RunConfig()).validate()

@@ -94,7 +94,7 @@ class Scenario:
     name: str = ""
     description: str = ""
     arena: Arena = dataclasses.field(default_factory=Arena)
-    layer_thickness: float = 0.1
+    layer_thickness: float = 0.2   # the material presets are calibrated for 0.2 m
     default_material: str = "mattress"
     patches: list[Patch] = dataclasses.field(default_factory=list)
     buried: list[Buried] = dataclasses.field(default_factory=list)

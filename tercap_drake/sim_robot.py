@@ -29,6 +29,7 @@ from tercap_drake import daisy as d
 from tercap_drake import daisy_model
 from tercap_drake import scenario as scn
 from tercap_drake import terrain
+from tercap_drake.contact import foot_forces_W
 
 
 @dataclasses.dataclass
@@ -52,9 +53,14 @@ class RobotHandles:
     terrain: terrain.TerrainGeometry
     foot_bodies: list            # BodyIndex of the tibia carrying each foot, leg order
     foot_geometries: list        # GeometryId of each foot sphere
+    shank_geometries: list       # GeometryId of each lower-shank cylinder
     chassis_geometries: list
     joint_q_index: np.ndarray    # plant q index of each model joint
     joint_v_index: np.ndarray
+
+    @property
+    def leg_of_geometry(self) -> dict:
+        return {g: leg for leg, gs in enumerate(zip(self.foot_geometries, self.shank_geometries)) for g in gs}
 
 
 class PlantStateAdapter(LeafSystem):
@@ -116,15 +122,15 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
     sap = approx == "sap"
     terrain_geometry = terrain.add_terrain(plant, scenario, config.contact, sap=sap)
     inspector = scene_graph.model_inspector()
-    foot_bodies, foot_geoms = [], []
+    foot_bodies, foot_geoms, shank_geoms = [], [], []
     for leg in range(d.NUM_LEGS):
         body = plant.GetBodyByName(f"L{leg + 1}_tibia", model)
         foot_bodies.append(body.index())
-        gids = [g for g in plant.GetCollisionGeometriesForBody(body)
-                if inspector.GetName(g).endswith(f"L{leg + 1}_foot")]
-        foot_geoms.append(gids[0])
+        gids = {inspector.GetName(g).split("::")[-1]: g for g in plant.GetCollisionGeometriesForBody(body)}
+        foot_geoms.append(gids[f"L{leg + 1}_foot"])
+        shank_geoms.append(gids[f"L{leg + 1}_shank"])
     chassis_geoms = list(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("chassis", model)))
-    terrain.set_foot_contact(plant, scene_graph, foot_geoms, config.contact, sap=sap)
+    terrain.set_foot_contact(plant, scene_graph, foot_geoms + shank_geoms, config.contact, sap=sap)
     terrain.set_chassis_contact(plant, scene_graph, chassis_geoms, sap=sap)
     names = d.joint_names()
     for i, name in enumerate(names):
@@ -152,7 +158,7 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
     diagram = builder.Build()
     diagram.set_name("simulated_daisy")
     handles = RobotHandles(plant, scene_graph, model, terrain_geometry, foot_bodies, foot_geoms,
-                           chassis_geoms, q_index, v_index)
+                           shank_geoms, chassis_geoms, q_index, v_index)
     return diagram, handles
 
 
@@ -173,28 +179,9 @@ def set_initial_state(handles: RobotHandles, root_context, scenario: scn.Scenari
 
 
 def foot_contact_forces_W(contact_results, handles: RobotHandles) -> np.ndarray:
-    """Force of the terrain on each foot in W (6x3), summed over its contacts (ground truth for
-    the observer; simulation only). Hydroelastic forces are reported on the body of geometry M,
-    point-contact forces on body B: each is flipped when the foot is the other side."""
-    F = np.zeros((d.NUM_LEGS, 3))
-    foot_of_geometry = {g: leg for leg, g in enumerate(handles.foot_geometries)}
-    for i in range(contact_results.num_hydroelastic_contacts()):
-        info = contact_results.hydroelastic_contact_info(i)
-        surface = info.contact_surface()
-        f = info.F_Ac_W().translational()
-        if surface.id_M() in foot_of_geometry:
-            F[foot_of_geometry[surface.id_M()]] += f
-        elif surface.id_N() in foot_of_geometry:
-            F[foot_of_geometry[surface.id_N()]] -= f
-    foot_of_body = {b: leg for leg, b in enumerate(handles.foot_bodies)}
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        f = info.contact_force()
-        if info.bodyB_index() in foot_of_body:
-            F[foot_of_body[info.bodyB_index()]] += f
-        elif info.bodyA_index() in foot_of_body:
-            F[foot_of_body[info.bodyA_index()]] -= f
-    return F
+    """Force of the terrain on each leg's foot and shank in W (6x3), from Drake's contact
+    results: ground truth for the observer (simulation only)."""
+    return foot_forces_W(contact_results, handles.leg_of_geometry)
 
 
 def chassis_in_contact(contact_results, handles: RobotHandles) -> bool:

@@ -11,7 +11,7 @@ import dataclasses
 import time
 
 import numpy as np
-from pydrake.geometry import Sphere
+from pydrake.geometry import Cylinder, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, SpatialInertia, UnitInertia
@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from tercap_drake import daisy as d
+from tercap_drake import daisy_model
 from tercap_drake import scenario as scn
 from tercap_drake import sim_robot
 from tercap_drake import terrain
@@ -42,7 +43,7 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
                  resolution_hint: float = _SIM.contact.foot_resolution_hint,
                  approximation: str = _SIM.discrete_contact_approximation,
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
-                 buried_depth: float | None = None, layer_thickness: float = 0.1,
+                 buried_depth: float | None = None, layer_thickness: float = scn.Scenario.layer_thickness,
                  materials: dict | None = None) -> SinkageResult:
     """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material`` (contact
     settings default to the simulation's, SimConfig).
@@ -64,11 +65,15 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
     terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
     mass = load_n / d.GRAVITY
     body = plant.AddRigidBody("foot", SpatialInertia(mass, np.zeros(3), UnitInertia.SolidSphere(d.FOOT_RADIUS)))
-    gid = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(d.FOOT_RADIUS), "foot",
-                                          terrain._proximity(scn.Material(), contact, sap))
+    # The foot ball and, above it, the lower shank (as on the robot, here vertical).
+    props = terrain._proximity(scn.Material(), contact, sap)
+    gids = [plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(d.FOOT_RADIUS), "foot", props),
+            plant.RegisterCollisionGeometry(body, RigidTransform([0, 0, 0.5 * daisy_model.SHANK_LENGTH]),
+                                            Cylinder(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH),
+                                            "shank", props)]
     rig = plant.AddFrame(FixedOffsetFrame("rig", plant.world_frame(), RigidTransform([0.5, 0.5, 0.0])))
     plant.AddJoint(PrismaticJoint("slide", rig, body.body_frame(), [0, 0, 1]))
-    terrain.set_foot_contact(plant, scene_graph, [gid], contact, sap=sap)
+    terrain.set_foot_contact(plant, scene_graph, gids, contact, sap=sap)
     plant.Finalize()
     diagram = builder.Build()
     sim = Simulator(diagram)
@@ -80,7 +85,9 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
     return SinkageResult(material, load_n, float(d.FOOT_RADIUS - z), time.time() - t0, settle_s)
 
 
-def secant_stiffness(material: str, loads=(0.5 * TRIPOD_LOAD_N, TRIPOD_LOAD_N), **kw) -> float:
-    """(F2 - F1) / (z2 - z1) between two loads [N/m]: the local spring rate of the material."""
-    a, b = (foot_sinkage(material, f, **kw) for f in loads)
-    return (b.load_n - a.load_n) / (b.sinkage_m - a.sinkage_m)
+def static_stiffness(material: str, loads=(10.0, 20.0, 35.0, 50.0, TRIPOD_LOAD_N), **kw) -> float:
+    """Least-squares slope of load against sinkage [N/m] for loads up to the tripod-stance
+    load: the stiffness a foot "perceives" when pressed quasi-statically (what the presets are
+    calibrated on; thesis 5.4.3 fits force against displacement the same way)."""
+    sink = [foot_sinkage(material, f, **kw).sinkage_m for f in loads]
+    return float(np.polyfit(sink, loads, 1)[0])

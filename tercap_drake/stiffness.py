@@ -22,7 +22,7 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    * Check 4, ``discontinuity``: a time gap above ``max_time_gap`` or a sample-to-sample jump of
      the GRF above ``max_force_jump`` or of dz above ``max_displacement_jump``;
 3. a least-squares line F = K dz + b over the window from touch-down (first LND sample) to the
-   peak GRF among the WAS samples (5.4.3), rejected as ``short_fit_window`` or ``degenerate_fit``
+   weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
 4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
@@ -85,6 +85,7 @@ class StiffnessExtractorConfig:
     max_time_gap: float = 0.02
     max_force_jump: float = 40.0
     max_displacement_jump: float = 0.01
+    peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
     max_rse: float = 35.0
     max_mse: float = 85.0
     outbox_length: int = OUTBOX_LENGTH
@@ -168,13 +169,27 @@ def displacement(sequence: FootfallSequence) -> np.ndarray:
     return sequence.R[2] - np.asarray(sequence.z, float)
 
 
-def fit_window(sequence: FootfallSequence) -> slice:
-    """Touch-down (first sample) to the peak GRF among the WAS samples, inclusive."""
-    was = np.flatnonzero(np.asarray(sequence.phase) == Phase.WAS)
-    if len(was) == 0:
+def fit_window(sequence: FootfallSequence, peak_drop: float = 0.1) -> slice:
+    """Touch-down (first sample) to the weight-acceptance peak of the GRF, inclusive.
+
+    The thesis fits up to "the maximum GRF in WAS" (5.4.3). On a walking robot the force can
+    rise again late in WAS when the other tripod lands or the body lurches, which has nothing
+    to do with this foot's loading; so the window ends at the first peak of the loading ramp:
+    the running maximum of the GRF once the force has fallen ``peak_drop`` (a fraction) below
+    it (peaks below 60% of the sequence's largest force do not count). When it never falls that
+    far, this is the thesis' plain maximum (over LND and WAS)."""
+    phase = np.asarray(sequence.phase)
+    if not np.any(phase == Phase.WAS):
         return slice(0, 0)
-    peak = was[int(np.argmax(np.asarray(sequence.fz)[was]))]
-    return slice(0, int(peak) + 1)
+    fz = np.asarray(sequence.fz, float)
+    floor = 0.6 * float(np.max(fz))  # a wobble early in the ramp is not the acceptance peak
+    best = 0
+    for k in range(1, len(fz)):
+        if fz[k] > fz[best]:
+            best = k
+        elif fz[k] < (1.0 - peak_drop) * fz[best] and fz[best] >= floor:
+            break
+    return slice(0, best + 1)
 
 
 def fit_stiffness(dz, fz):
@@ -231,7 +246,7 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         return _measurement(sequence, id, rho=0.0, rigid=True)
     if _discontinuous(sequence, dz, c):
         return _measurement(sequence, id, reason="discontinuity")
-    w = fit_window(sequence)
+    w = fit_window(sequence, c.peak_drop)
     dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
     if len(dzw) < max(c.min_fit_samples, 3):
         return _measurement(sequence, id, reason="short_fit_window")

@@ -37,6 +37,7 @@ class TrajectoryRecorder:
     def __init__(self, sim, csv_path=None):
         self.sim = sim
         self.samples: list[Sample] = []
+        self.estimates: list[tuple] = []   # localisation's planar pose (x, y, yaw) per sample
         self._csv = CsvRecorder(csv_path, TRAJECTORY_COLUMNS) if csv_path else None
 
     def sample(self) -> Sample:
@@ -51,6 +52,9 @@ class TrajectoryRecorder:
         s = Sample(t, (p[0], p[1], p[2], rpy.roll_angle(), rpy.pitch_angle(), rpy.yaw_angle()),
                    phase.copy(), int(prog[1]), bool(prog[2] > 0.5), contact)
         self.samples.append(s)
+        port = sim.X_MB_port
+        self.estimates.append(planar_pose(port.Eval(port.get_system().GetMyContextFromRoot(
+            sim.simulator.get_context()))))
         if self._csv:
             self._csv.write([t, *s.pose, *phase, s.target])
         return s
@@ -63,6 +67,16 @@ class TrajectoryRecorder:
     def close(self):
         if self._csv:
             self._csv.close()
+
+    def localisation_error(self) -> dict:
+        """Planar error of the pipeline's X_MB against the simulator's truth: final and largest,
+        and the drift per metre walked (for leg odometry, the thesis' vision-denied case)."""
+        truth = np.array([[s.pose[0], s.pose[1]] for s in self.samples])
+        est = np.array([[e[0], e[1]] for e in self.estimates])
+        err = np.linalg.norm(est - truth, axis=1)
+        dist = float(np.sum(np.linalg.norm(np.diff(truth, axis=0), axis=1)))
+        return {"localisation_error_final_m": float(err[-1]), "localisation_error_max_m": float(err.max()),
+                "odometry_drift_m": float(err[-1]), "odometry_drift_per_m": float(err[-1] / max(dist, 1e-9))}
 
     def array(self) -> np.ndarray:
         return np.array([[s.t, *s.pose] for s in self.samples])
@@ -145,17 +159,21 @@ def estimate_duration(path, gait_config) -> float:
 
 
 def run_walk(scenario, config, path, *, path_name: str = "", duration: float | None = None,
-             meshcat=None, out_dir=None, replay=None, progress: bool = True) -> dict:
-    """Build the walking diagram, walk ``path``, write trajectory.csv and top_view.png in
-    ``out_dir`` and return the metrics (issue keys plus extras)."""
+             meshcat=None, out_dir=None, replay=None, progress: bool = True,
+             perception: bool = True) -> dict:
+    """Build the walking diagram (robot, perception, gait), walk ``path``, write
+    trajectory.csv, footfalls.csv, top_view.png and footfalls.png in ``out_dir`` and return the
+    metrics (the issue's keys plus extras)."""
     import pathlib
 
     from diagrams.simulation import SimulationDiagram
     from tercap_drake.commands.common import SimProgress
-    from tercap_drake.plots import walk_top_view
+    from tercap_drake.footfall_log import FootfallLog
+    from tercap_drake.meshcat_markers import FootfallMarkers
+    from tercap_drake.plots import footfall_map, walk_top_view
 
     out_dir = pathlib.Path(out_dir) if out_dir else None
-    sim = SimulationDiagram(scenario, config.sim, meshcat=meshcat)
+    sim = SimulationDiagram(scenario, config, meshcat=meshcat, perception=perception)
     sim.add_gait(config.gait)
     sim.add_fixed_path(path)
     sim.build()
@@ -163,11 +181,18 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     sim.start_recording()
     duration = duration or estimate_duration(path, config.gait)
     recorder = TrajectoryRecorder(sim, out_dir / "trajectory.csv" if out_dir else None)
+    log = FootfallLog(sim, out_dir / "footfalls.csv" if out_dir and perception else None) if perception else None
+    if log is not None and meshcat is not None:
+        markers = FootfallMarkers(meshcat, sim.visualizer)
+        log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
     bar = SimProgress(duration, f"walk {path_name}") if progress else None
     try:
-        timing = run_until(sim, duration, recorder=recorder, progress=bar)
+        timing = run_until(sim, duration, recorder=recorder, progress=bar,
+                           on_sample=(lambda s: log.poll()) if log else None)
     finally:
         recorder.close()
+        if log:
+            log.close()
         if bar:
             bar.close()
     metrics = {"path": path_name, "scenario": scenario.name, "sim_time_s": timing["sim_time_s"],
@@ -175,14 +200,22 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
                "realtime_factor": timing["sim_time_s"] / max(timing["wall_time_s"], 1e-9)}
     metrics.update(walk_metrics(recorder, path, config.gait.start_delay))
     metrics["fell"] = timing["fell"]
+    metrics.update(recorder.localisation_error())
+    if log is not None:
+        metrics.update(log.summary(after=config.gait.start_delay))
     metrics["time_step_s"] = config.sim.time_step
     metrics["contact_model"] = config.sim.contact.model
+    metrics["localisation"] = config.perception.localisation if perception else "truth"
     if out_dir:
         A = recorder.array()
         walk_top_view(out_dir / "top_view.png", scenario, path.as_array(), A[:, [1, 2, 6]],
                       title=f"tercap walk --path {path_name} on {scenario.name}")
+        if log is not None:
+            footfall_map(out_dir / "footfalls.png", scenario, log.rows, A[:, 1:3],
+                         title=f"Footfall stiffness on {scenario.name} ({path_name})")
     if replay:
         sim.save_replay(replay)
     metrics["_sim"] = sim
     metrics["_recorder"] = recorder
+    metrics["_log"] = log
     return metrics

@@ -45,7 +45,12 @@ def test_half_cycle_moves_stance_feet_opposite_to_the_body_and_lands_swing_feet(
     np.testing.assert_allclose(p1[stance] - p0[stance], [[-0.1, 0, 0]] * 3, atol=1e-12)
     np.testing.assert_allclose(p1[list(d.TRIPODS[0])], plan.p_touchdown[list(d.TRIPODS[0])])
     mid, _ = core.feet(plan, 0.5)
-    assert np.all(mid[list(d.TRIPODS[0]), 2] == pytest.approx(core.neutral[0, 2] + 0.06))
+    cfg = core.config  # from the neutral stance up to the touch-down height, plus the clearance
+    assert np.all(mid[list(d.TRIPODS[0]), 2] == pytest.approx(core.neutral[0, 2] + cfg.shift_height / 2 + cfg.clearance))
+    # The weight shift: the landed tripod sinks to the stance height, the other rises.
+    end = core.end_of(plan)
+    np.testing.assert_allclose(end[list(d.TRIPODS[0]), 2], core.neutral[0, 2])
+    np.testing.assert_allclose(end[list(d.TRIPODS[1]), 2], core.neutral[0, 2] + cfg.lift_height)
 
 
 def test_unreachable_step_requests_are_clamped_not_crashes():
@@ -82,14 +87,16 @@ def test_leaf_system_alternates_tripods_and_outputs_joint_targets():
     ctrl.GetInputPort("X_MB").FixValue(ctx, RigidTransform())
     sim.Initialize()
     swinging = []
-    for t in np.arange(0.1, 1.5, 0.1):
+    for t in np.arange(0.1, 3.0, 0.1):
         sim.AdvanceTo(t)
         phase = ctrl.GetOutputPort("gait_phase").Eval(ctx)
         swinging.append(tuple(np.flatnonzero(phase)))
         xd = ctrl.GetOutputPort("desired_state").Eval(ctx)
         assert xd.shape == (36,) and np.all(np.isfinite(xd))
         assert np.all(np.abs(xd[18:]) <= d.VELOCITY_LIMITS + 1e-12)
-    assert swinging[0] == d.TRIPODS[0] and swinging[-1] == d.TRIPODS[1]
+    # tripod 0 swings, all feet down for the weight shift, then tripod 1 swings
+    assert swinging[0] == d.TRIPODS[0] and () in swinging and d.TRIPODS[1] in swinging
+    assert swinging.index(()) < swinging.index(d.TRIPODS[1])
     assert ctrl.GetOutputPort("path_progress").Eval(ctx)[0] == 5
 
 

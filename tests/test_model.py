@@ -34,4 +34,4 @@ def test_model_mass_joints_and_actuators():
         assert np.isclose(joint.position_lower_limits()[0], d.POSITION_LIMITS_LOWER[i])
     for leg in range(6):
         foot = plant.GetBodyByName(f"L{leg + 1}_tibia")
-        assert len(plant.GetCollisionGeometriesForBody(foot)) == 1
+        assert len(plant.GetCollisionGeometriesForBody(foot)) == 2  # foot ball and lower shank

@@ -125,8 +125,8 @@ def test_rse_and_mse_gates():
 
 def test_bad_fits_are_rejected_with_a_reason(monkeypatch):
     seq = spring_sequence(noise=0.5)
-    falling = modified(seq, fz=80.0 - seq.fz)  # GRF decreasing with displacement
-    m = extract(falling, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9))
+    rising = modified(seq, z=2 * seq.R[2] - np.asarray(seq.z))  # the foot rises as the load grows
+    m = extract(rising, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9))
     assert m.reject_reason == "negative_stiffness" and m.K < 0 and not m.accepted
     early = spring_sequence(n_lnd=3, peak_at=0)
     jumpy = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9,

@@ -3,7 +3,7 @@ calibrated depth, a buried plate stops the foot (issue: foundation, terrain scen
 
 import pytest
 
-from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage, secant_stiffness
+from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage, static_stiffness
 
 
 @pytest.mark.parametrize("material", ["floor", "plank", "plate"])
@@ -15,15 +15,23 @@ def test_rigid_presets_sink_less_than_2mm(material):
 # Calibrated depths under the tripod-stance load (one third of 21 kg), the rig's own numbers
 # with the default contact settings; the perceived stiffness of these presets is checked by the
 # calibration tests (tests/test_calibration.py).
-@pytest.mark.parametrize("material,depth", [("mattress", 0.030), ("foam", 0.034)])
+@pytest.mark.parametrize("material,depth", [("mattress", 0.040), ("foam", 0.050)])
 def test_soft_presets_sink_to_their_calibrated_depth(material, depth):
     r = foot_sinkage(material, TRIPOD_LOAD_N)
     assert r.sinkage_m == pytest.approx(depth, rel=0.1)
 
 
-def test_soft_presets_are_ordered_like_the_thesis():
-    # foam (~1.8 kN/m in the thesis) is softer than the mattress (~2.1-2.6 kN/m)
-    assert secant_stiffness("foam") < secant_stiffness("mattress")
+def test_soft_presets_have_the_thesis_stiffness():
+    mattress, foam = static_stiffness("mattress"), static_stiffness("foam")
+    assert 2100.0 <= mattress <= 2600.0          # thesis Table 5 means 2075-2646 N/m
+    assert foam < mattress                       # thesis Fig 22: foam ~1833 N/m
+    assert foam == pytest.approx(1833.0, rel=0.25)
+
+
+def test_soft_presets_carry_dynamic_peaks():
+    # Walking loads a foot well past its share of the weight; the leg must not sink through.
+    for material in ("mattress", "foam"):
+        assert foot_sinkage(material, 2.5 * TRIPOD_LOAD_N).sinkage_m < 0.09
 
 
 @pytest.mark.parametrize("depth", [0.01, 0.02])

@@ -1,6 +1,6 @@
 description: "Mostly mattress with a few planks and steel plates hidden under the mattress (thesis 6.3 exp. 2, Fig 29)."
 arena: {size: [4.6, 4.6], resolution: 0.05}
-layer_thickness: 0.1
+layer_thickness: 0.2
 default_material: mattress
 patches:
   - {material: plank, center: [1.2, 3.7], size: [1.2, 0.3]}

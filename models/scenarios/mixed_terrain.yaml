@@ -1,6 +1,6 @@
 description: "Mattresses with wooden planks at scattered places (thesis 5.4.5 and 6.3 exp. 1, Figs 24, 27)."
 arena: {size: [4.6, 4.6], resolution: 0.05}
-layer_thickness: 0.1
+layer_thickness: 0.2
 default_material: mattress
 patches:
   - {material: plank, center: [0.9, 3.6], size: [1.2, 0.3]}

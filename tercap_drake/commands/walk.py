@@ -30,14 +30,17 @@ def run(args) -> int:
     meshcat = common.meshcat_if_asked(args)
     metrics = run_walk(scenario, config, path, path_name=args.path, duration=args.duration,
                        meshcat=meshcat, out_dir=out, replay=args.replay)
-    metrics.pop("_sim")
-    metrics.pop("_recorder")
+    for k in ("_sim", "_recorder", "_log"):
+        metrics.pop(k)
     write_json(out / "metrics.json", metrics)
     keys = ("sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "mean_speed_mps",
             "final_position_error_m", "final_heading_error_rad", "max_heading_error_rad",
-            "min_body_height_m", "fell")
+            "min_body_height_m", "fell", "footfalls", "accepted", "classification_accuracy",
+            "efsm_complete_fraction", "odometry_drift_m")
     for k in keys:
-        v = metrics[k]
+        v = metrics.get(k)
         print(f"  {k:26s} {v:.4f}" if isinstance(v, float) else f"  {k:26s} {v}")
-    print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\ntop view: {out / 'top_view.png'}")
+    print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\n"
+          f"footfalls: {out / 'footfalls.csv'}\ntop view: {out / 'top_view.png'}\n"
+          f"footfall map: {out / 'footfalls.png'}")
     return 1 if metrics["fell"] else 0
