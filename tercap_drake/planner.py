@@ -1,7 +1,8 @@
 """Informative path planner: CMA-ES over local paths that shrink the GP map's covariance trace.
 
 Stage: planning (thesis 7.1-7.4; objective eq. 12 on the GP of 6.2, eq. 10-11). Pure numpy,
-scipy and pycma: no Drake context here (``tercap_drake.planner_system`` holds the LeafSystems).
+scipy and pycma: no Drake system or context here (``tercap_drake.planner_system`` holds the
+LeafSystems; the follower comes from ``tercap_drake.gait``, whose module also imports pydrake).
 
 Pipeline of one replan (thesis Fig. 31). A global base path ``P_g`` (a coarse lawnmower, lanes
 wider than the robot's footprint) is followed in pieces: the local start is the robot's pose,
@@ -65,7 +66,6 @@ class PlannerConfig:
     adaptive_floor: float = 0.05     # smallest cell weight of the adaptive objective
     cell_tol: float = 1e-2           # cells where the prior kernel is below this are skipped
     obs_tol: float = 1e-4            # observations with kriging weight below this are skipped
-    mock_value: float = 1.0          # fantasy observation (majority terrain; mean only)
 
     def validate(self) -> "PlannerConfig":
         if self.objective not in OBJECTIVES:
@@ -363,7 +363,6 @@ class LocalTrace:
         self.floor = 1e-12 * v0
         self.inv = 1.0 / np.maximum(self.var, self.floor)
         self.prec = np.sum(self.inv, 0) - (len(var) - 1) / v0
-        self.wp = self.var.shape[2]
         self.box = box if box is not None else (gx[0], gx[-1], gy[0], gy[-1])
         obs = []
         for i in range(len(var)):
@@ -378,7 +377,7 @@ class LocalTrace:
         dummies (zero rows of K^-1); k(x, cells) of the near ones on the padded grid."""
         bx0, bx1, by0, by1 = self.box
         L, lim = len(obs), 2 * self.rc + 2 * self.res
-        self.obs, prepared = obs, []
+        prepared = []
         for X, Kinv in obs:
             dx = np.maximum(0.0, np.maximum(bx0 - X[:, 0], X[:, 0] - bx1))
             dy = np.maximum(0.0, np.maximum(by0 - X[:, 1], X[:, 1] - by1))
