@@ -10,7 +10,8 @@ the local end the point ``h`` further along ``P_g``. CMA-ES (``p`` candidates, `
 pycma ask/tell) optimises the ``nodes`` intermediate nodes of the local path. A candidate is
 scored by
 
-    f = Tr_w(P | footholds) * penalty(length),   penalty = 1 + w_p (max(0, length - B) / B)^2
+    f = Tr_w(P | footholds) * penalty(length) * (1 + w_p e / B^2),
+    penalty = 1 + w_p (max(0, length - B) / B)^2
 
 where the footholds are those the robot would make along the candidate (:class:`KinematicGait`:
 the real follower ``gait.next_step`` and ``TripodGait.touchdown_targets``, perfect execution),
@@ -20,7 +21,9 @@ after them, combined across legs exactly as :meth:`gp_map.StiffnessGpMap.layers`
 equal). Objective ``"cmaes"`` (thesis) weights every cell by 1; ``"adaptive"`` by
 ``max(floor, Phi((threshold - mean) / std))``, the chance that the cell is stiffer than the
 majority terrain, so the budget goes where anomalies may be (tmplanner's interest threshold;
-thesis 8.2). The penalty is smooth and is 1 up to B (pycma stops on flat fitness).
+thesis 8.2). The penalty is smooth and is 1 up to B (pycma stops on flat fitness); nodes are
+clipped into the arena's body margin, and ``e`` (the summed squared distance they were moved
+by) keeps the fitness graded where clipping would make it flat.
 
 The trace is computed directly (:class:`LocalTrace`): for leg l with footholds Z and current
 posterior Sigma, ``dv(c) = s_c^T (Sigma(Z,Z) + sigma_n^2 I)^-1 s_c`` with ``s_c = Sigma(Z, c)``;
@@ -599,15 +602,18 @@ class LocalPlanner:
 
     A candidate x (2 * nodes numbers in [-1, 1]) places node i at the point (i+1)/(nodes+1)
     of the way from start to end, moved by (B/2) (x_along, x_lateral); nodes are kept inside
-    the arena's body margin. Every node has the end's heading."""
+    the arena's body margin (with a smooth penalty on how far they had to be moved, see
+    :meth:`fitness`). Every node has the end's heading."""
 
     def __init__(self, cfg: PlannerConfig, walker: KinematicGait, arena_size, gp: GpMapConfig | None = None):
         self.cfg, self.walker, self.gp = cfg.validate(), walker, gp
         self.lo = np.array([cfg.body_margin, cfg.body_margin])
         self.hi = np.asarray(arena_size, float) - cfg.body_margin
 
-    def nodes(self, x, start, end, budget: float) -> np.ndarray:
-        """Path nodes (N, 3) of candidate x; ``x`` (P, 2 nodes) gives (P, N, 3)."""
+    def nodes(self, x, start, end, budget: float, excess: bool = False):
+        """Path nodes (N, 3) of candidate x; ``x`` (P, 2 nodes) gives (P, N, 3). With
+        ``excess`` also the sum of squared distances [m^2] by which the nodes had to be pulled
+        into the arena (the objective grows with it: clipping alone would make plateaus)."""
         s, e = np.asarray(start, float)[:2], np.asarray(end, float)
         dv = e[:2] - s
         L = math.hypot(*dv)
@@ -617,12 +623,23 @@ class LocalPlanner:
         X = np.asarray(x, float)
         x3 = X.reshape(-1, m, 2)
         f = (np.arange(m) + 1.0) / (m + 1)
-        mid = s + f[:, None] * dv + 0.5 * budget * (x3[..., :1] * u + x3[..., 1:] * v)
-        mid = np.clip(mid, self.lo, self.hi)
+        free = s + f[:, None] * dv + 0.5 * budget * (x3[..., :1] * u + x3[..., 1:] * v)
+        mid = np.clip(free, self.lo, self.hi)
         P = len(x3)
         xy = np.concatenate([np.broadcast_to(s, (P, 1, 2)), mid, np.broadcast_to(e[:2], (P, 1, 2))], axis=1)
         out = np.concatenate([xy, np.full((P, m + 2, 1), e[2])], axis=2)
-        return out if X.ndim > 1 else out[0]
+        out = out if X.ndim > 1 else out[0]
+        return (out, np.sum((free - mid) ** 2, axis=(1, 2))) if excess else out
+
+    def fitness(self, obj: "LocalTrace", X, state: WalkState, end, budget: float):
+        """(f, Tr_w) of candidates X (P, 2 nodes): the trace after their footholds times the
+        budget penalty times the arena penalty (1 + w_p e / B^2)."""
+        N, out = self.nodes(X, state.pose, end, budget, excess=True)
+        walks = self.walker.walk_many(N, state)
+        tr = obj.batch([(fh.xy, fh.legs) for fh, _ in walks])
+        length = np.hypot(*np.moveaxis(np.diff(N[..., :2], axis=1), -1, 0)).sum(axis=1)
+        w = self.cfg.penalty_weight
+        return tr * budget_penalty(length, budget, w) * (1.0 + w * out / (budget * budget)), tr
 
     def plan(self, smap: StiffnessMap, state: WalkState, end, budget: float | None = None,
              seed: int | None = None) -> LocalPlan:
@@ -638,11 +655,7 @@ class LocalPlanner:
             obj = LocalTrace(smap, self.gp, box, cell_weights(smap, cfg), cfg.cell_tol, cfg.obs_tol)
 
             def evaluate(X):
-                N = self.nodes(np.asarray(X), start, end, B)
-                walks = self.walker.walk_many(N, state)
-                tr = obj.batch([(fh.xy, fh.legs) for fh, _ in walks])
-                length = np.hypot(*np.moveaxis(np.diff(N[..., :2], axis=1), -1, 0)).sum(axis=1)
-                return tr * budget_penalty(length, B, cfg.penalty_weight), tr
+                return self.fitness(obj, np.asarray(X), state, end, B)
 
             x0 = np.zeros(2 * cfg.nodes)
             f0, t0 = evaluate(x0[None])

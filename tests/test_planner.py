@@ -153,6 +153,18 @@ def test_fixed_seed_reproducible_and_no_pycma_files(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_no_fitness_plateau_where_nodes_are_clipped():
+    """Candidates pulled onto the same nodes at the arena edge still get different fitness."""
+    gp = GpMapConfig()
+    sc, snap = small_map(gp, 40, 5)
+    lp = LocalPlanner(PlannerConfig(), KinematicGait(), sc.arena.size)
+    state, end = WalkState((1.3, 1.4, 0.0)), np.array([0.5, 1.4, 0.0])  # on the body margin
+    X = np.array([[0.0, -0.5] * 3, [0.0, -0.9] * 3, [0.0, 0.0] * 3])  # lateral -: outward
+    np.testing.assert_array_equal(lp.nodes(X[0], state.pose, end, 1.5), lp.nodes(X[1], state.pose, end, 1.5))
+    f, tr = lp.fitness(LocalTrace(snap, gp), X, state, end, 1.5)
+    assert tr[0] == tr[1] and f[1] > f[0] > tr[0] and f[2] == tr[2]
+
+
 def test_lanes_and_cut():
     coarse = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), PlannerConfig().lanes(), 0.6, centred=True)
     assert coarse[1:, 1].min() == pytest.approx(1.15) and coarse[:, 1].max() == pytest.approx(3.45)
