@@ -124,7 +124,8 @@ def validate_in_arena(nodes: np.ndarray, scenario, label: str = "path") -> None:
 
 
 def make_path(name: str, scenario, *, length: float = 2.0, angle: float = math.pi / 2,
-              side: float = 1.0, spacing: float = 0.5, path_id: int = 1) -> Path:
+              side: float = 1.0, spacing: float = 0.5, path_id: int = 1,
+              keep_heading: bool = True) -> Path:
     """A built-in path from the scenario's start pose, or a waypoint YAML file."""
     x0, y0 = scenario.start.xy
     yaw = scenario.start.yaw
@@ -135,7 +136,7 @@ def make_path(name: str, scenario, *, length: float = 2.0, angle: float = math.p
     elif name == "square":
         nodes = square(x0, y0, yaw, side)
     elif name == "lawnmower":
-        nodes = arena_lawnmower(scenario, spacing)
+        nodes = arena_lawnmower(scenario, spacing, keep_heading=keep_heading)
     else:
         p = pathlib.Path(name)
         if not p.is_file():

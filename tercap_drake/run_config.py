@@ -11,7 +11,9 @@ from tercap_drake.config import ConfigError, load_typed
 from tercap_drake.contact import ContactConfig, ContactSensorConfig
 from tercap_drake.efsm import EfsmConfig
 from tercap_drake.gait import GaitConfig
+from tercap_drake.gp_map import GpMapConfig
 from tercap_drake.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
+from tercap_drake.planner_system import PlannerSystemConfig
 from tercap_drake.sim_robot import SimConfig
 from tercap_drake.stiffness import StiffnessExtractorConfig
 
@@ -40,6 +42,8 @@ class RunConfig:
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
     perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
+    mapping: GpMapConfig = dataclasses.field(default_factory=GpMapConfig)
+    planner: PlannerSystemConfig = dataclasses.field(default_factory=PlannerSystemConfig)
 
     def validate(self) -> "RunConfig":
         if self.perception.localisation not in LOCALISATION_SOURCES:

@@ -83,15 +83,15 @@ class TrajectoryRecorder:
 
 
 def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_period: float = 0.02,
-              progress=None, stop_when_done: bool = True, on_sample=None) -> dict:
+              progress=None, stop_when_done: bool = True, on_sample=None, stop=None) -> dict:
     """Advance to ``duration`` (or until the path is done and the robot stood still for one half
-    cycle, or it fell). Returns timing info."""
+    cycle, or it fell, or ``stop()`` returns True). Returns timing info."""
     simulator = sim.simulator
     t = simulator.get_context().get_time()
     wall0 = time.time()
     done_since = None
     fell = False
-    half = sim.gait.config.period / 2
+    half = half_cycle_time(sim.gait.config)
     while t < duration - 1e-9:
         t = min(duration, t + sample_period)
         simulator.AdvanceTo(t)
@@ -102,6 +102,8 @@ def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_peri
             progress(t, duration)
         if recorder.fell(s):
             fell = True
+            break
+        if stop is not None and stop():
             break
         if stop_when_done and s.done:
             done_since = t if done_since is None else done_since
@@ -148,10 +150,21 @@ def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict
     }
 
 
+def warmup_time(gait_config) -> float:
+    """Start delay plus the first gait cycle: footfalls before it begin from standing (the
+    EFSM never saw those feet land), so calibration statistics start after it."""
+    return gait_config.start_delay + 2 * half_cycle_time(gait_config)
+
+
+def half_cycle_time(gait_config) -> float:
+    """Swing plus weight shift [s]."""
+    return gait_config.half_cycle_ticks * gait_config.dt
+
+
 def estimate_duration(path, gait_config) -> float:
     """Enough simulated time to walk ``path`` at full steps, with turns and slack."""
     nodes = path.as_array()
-    half = gait_config.period / 2
+    half = half_cycle_time(gait_config)
     dist = path.length()
     turns = float(np.sum(np.abs([limit_angle(b - a) for a, b in zip(nodes[:-1, 2], nodes[1:, 2])])))
     halves = dist / gait_config.max_step + turns / gait_config.max_turn
@@ -160,10 +173,11 @@ def estimate_duration(path, gait_config) -> float:
 
 def run_walk(scenario, config, path, *, path_name: str = "", duration: float | None = None,
              meshcat=None, out_dir=None, replay=None, progress: bool = True,
-             perception: bool = True) -> dict:
+             perception: bool = True, stop_after_footfalls: int | None = None) -> dict:
     """Build the walking diagram (robot, perception, gait), walk ``path``, write
     trajectory.csv, footfalls.csv, top_view.png and footfalls.png in ``out_dir`` and return the
-    metrics (the issue's keys plus extras)."""
+    metrics (the issue's keys plus extras). With ``stop_after_footfalls`` the walk ends once
+    that many footfalls were measured after the warm-up (the first gait cycle)."""
     import pathlib
 
     from diagrams.simulation import SimulationDiagram
@@ -186,9 +200,14 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
         markers = FootfallMarkers(meshcat, sim.visualizer)
         log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
     bar = SimProgress(duration, f"walk {path_name}") if progress else None
+    warmup = warmup_time(config.gait)
+    stop = None
+    if stop_after_footfalls and log is not None:
+        def stop():
+            return sum(r["time"] > warmup for r in log.rows) >= stop_after_footfalls
     try:
         timing = run_until(sim, duration, recorder=recorder, progress=bar,
-                           on_sample=(lambda s: log.poll()) if log else None)
+                           on_sample=(lambda s: log.poll()) if log else None, stop=stop)
     finally:
         recorder.close()
         if log:
@@ -203,6 +222,7 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     metrics.update(recorder.localisation_error())
     if log is not None:
         metrics.update(log.summary(after=config.gait.start_delay))
+        metrics["warmup_s"] = warmup
     metrics["time_step_s"] = config.sim.time_step
     metrics["contact_model"] = config.sim.contact.model
     metrics["localisation"] = config.perception.localisation if perception else "truth"

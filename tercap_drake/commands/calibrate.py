@@ -1,0 +1,38 @@
+"""``tercap calibrate``: rebuild the per-leg stiffness scale t_k (thesis 5.4.4, Table 5)."""
+
+from tercap_drake.commands import common
+from tercap_drake.records import write_json
+from tercap_drake.stiffness import DEFAULT_SCALE_FILE
+
+HELP = "rebuild the per-leg stiffness scale t_k on the reference material (thesis 5.4.4)"
+
+
+def add_arguments(parser) -> None:
+    common.add_scenario_arg(parser, "mattress")
+    parser.add_argument("--footfalls", type=int, default=225,
+                        help="footfalls to measure after the first gait cycle (thesis: 225)")
+    parser.add_argument("--scale-out", default=str(DEFAULT_SCALE_FILE),
+                        help="where to write the scale the pipeline loads (default: %(default)s;"
+                             " a copy always goes to DIR/stiffness_scale.yaml)")
+    common.add_output_args(parser, "runs/calibrate")
+
+
+def run(args) -> int:
+    from tercap_drake.calibration import calibrate, format_table, plot_scale, write_scale
+
+    scenario, config, out = common.setup(args)
+    if args.footfalls < 6:
+        raise SystemExit("tercap calibrate: --footfalls must be at least 6 (one per leg)")
+    meshcat = common.meshcat_if_asked(args)
+    # Calibrate against the raw regression: the scale being rebuilt must not feed itself.
+    config.perception.extractor.scale_file = ""
+    result = calibrate(scenario, config, args.footfalls, out_dir=out, meshcat=meshcat, replay=args.replay)
+    print(format_table(result))
+    write_scale(out / "stiffness_scale.yaml", result)
+    if args.scale_out:
+        print(f"stiffness scale: {write_scale(args.scale_out, result)}")
+    plot_scale(out / "stiffness_scale.png", result)
+    metrics = {k: v for k, v in result.items() if not k.startswith("_")}
+    write_json(out / "metrics.json", metrics)
+    print(f"metrics: {out / 'metrics.json'}")
+    return 1 if result["fell"] else 0

@@ -1,0 +1,48 @@
+"""``tercap explore``: the main job, closed-loop exploration with the GP map and a planner."""
+
+from tercap_drake.commands import common
+from tercap_drake.records import write_json
+
+HELP = "the main job: closed-loop exploration with the GP map and the CMA-ES planner"
+PLANNERS = ("cmaes", "adaptive", "lawnmower")
+
+
+def add_arguments(parser) -> None:
+    common.add_scenario_arg(parser, "majority_mattress")
+    parser.add_argument("--planner", choices=PLANNERS, default="adaptive",
+                        help="cmaes (thesis objective, eq. 12), adaptive (variance weighted by the "
+                             "chance of stiff ground) or lawnmower (the thesis' predetermined path)")
+    parser.add_argument("--budget-m", type=float, default=None,
+                        help="distance to walk [m] (default: the config's planner.planner.distance_budget, "
+                             "or 12 m)")
+    parser.add_argument("--seed", type=int, default=None, help="planner seed (positive integer)")
+    parser.add_argument("--duration", type=float, default=None, help="cap on simulated seconds")
+    common.add_output_args(parser, "runs/explore", replay=False)
+
+
+def run(args) -> int:
+    from tercap_drake.exploration import run_explore
+
+    scenario, config, out = common.setup(args)
+    config.planner.kind = args.planner
+    if args.budget_m is not None:
+        config.planner.planner.distance_budget = args.budget_m
+    elif not config.planner.planner.distance_budget:
+        config.planner.planner.distance_budget = 12.0
+    if args.seed is not None:
+        if args.seed <= 0:
+            raise SystemExit("tercap explore: --seed must be a positive integer")
+        config.planner.planner.seed = args.seed
+    meshcat = common.meshcat_if_asked(args)
+    m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out)
+    for k in ("_sim", "_log", "_recorder", "_map"):
+        m.pop(k)
+    write_json(out / "metrics.json", m)
+    found = sum(o["found"] for o in m["objects"])
+    print(f"explored {scenario.name} with {m['planner']}: walked {m['distance_walked_m']:.1f} m in "
+          f"{m['sim_time_s']:.0f} s simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})")
+    print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"
+          f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
+    for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png", "replay.html"):
+        print(f"  {out / name}")
+    return 1 if m["fell"] else 0

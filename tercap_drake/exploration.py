@@ -1,0 +1,120 @@
+"""Closed-loop exploration (thesis chapter 7, Hypothesis 5): the whole pipeline with physics.
+
+Stage: experiment (wiring from ``diagrams.simulation``, scoring from ``map_scoring``; this module
+runs the loop and writes the run's files). Plant -> observer -> contact estimation -> EFSM ->
+stiffness extractor -> GP mapper -> planner -> gait controller -> plant, until the planner has
+spent its distance budget or finished its global path.
+
+Files in the output folder, written as the run goes where they can be: ``footfalls.csv``
+(per footfall), ``trajectory.csv`` (base pose); at the end (also after Ctrl-C or a fall):
+``map.npz``, ``map.png``, ``footfalls.png``, ``replay.html`` and ``metrics.json``.
+"""
+
+import pathlib
+import time
+
+import numpy as np
+
+from tercap_drake import map_scoring
+from tercap_drake import scenario as scn
+from tercap_drake.footfall_log import FootfallLog
+from tercap_drake.map_io import plot_map_png, write_map_npz
+from tercap_drake.meshcat_markers import FootfallMarkers
+from tercap_drake.plots import footfall_map
+from tercap_drake.walking import TrajectoryRecorder, run_until
+
+
+def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> dict:
+    truth = scn.ground_truth(scenario)
+    acc = [(r["x"], r["y"]) for r in log.rows if r["accepted"]]
+    xy = np.array(acc) if acc else np.zeros((0, 2))
+    s = map_scoring.score_map(np.asarray(smap.mean), truth, footfall_xy=xy, walked_radius=walked_radius)
+    return {k: s[k] for k in ("objects", "recall", "false_positive_blobs", "iou_stiff", "rmse", "blobs",
+                              "mask_cells")}
+
+
+def run_explore(scenario, config, *, duration: float | None = None, meshcat=None, out_dir=None,
+                replay: str | pathlib.Path | None = "replay.html", progress: bool = True) -> dict:
+    """Explore ``scenario`` with ``config.planner``; returns the metrics (issue 6 keys + extras)."""
+    from diagrams.simulation import SimulationDiagram, make_meshcat
+    from tercap_drake.commands.common import SimProgress
+
+    out = pathlib.Path(out_dir) if out_dir else None
+    if out:
+        out.mkdir(parents=True, exist_ok=True)
+    if meshcat is None and replay:
+        meshcat = make_meshcat()  # a recording needs a scene, even without a viewer
+    sim = SimulationDiagram(scenario, config, meshcat=meshcat, perception=True)
+    sim.add_gait()
+    sim.add_mapper()
+    sim.add_planner()
+    sim.build()
+    sim.simulator.Initialize()
+    sim.start_recording()
+    budget = config.planner.planner.distance_budget
+    gait = config.gait
+    if duration is None:
+        # Walking speed ~ max_step per half cycle; allow turns, replans and a slow terrain.
+        half = gait.half_cycle_ticks * gait.dt
+        duration = (gait.start_delay + 3.0 * (budget or 30.0) / gait.max_step * half + 20.0)
+    recorder = TrajectoryRecorder(sim, out / "trajectory.csv" if out else None)
+    log = FootfallLog(sim, out / "footfalls.csv" if out else None)
+    if meshcat is not None:
+        markers = FootfallMarkers(meshcat, sim.visualizer)
+        log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
+
+    def finished() -> bool:
+        status = sim.eval(sim.planner, "planner_status")
+        progress_ = sim.eval(sim.gait, "path_progress")
+        return status[2] > 0.5 and progress_[2] > 0.5
+
+    bar = SimProgress(duration, f"explore {config.planner.kind}") if progress else None
+    wall0 = time.time()
+    interrupted = False
+    timing = {"fell": False, "sim_time_s": 0.0}
+    try:
+        timing = run_until(sim, duration, recorder=recorder, progress=bar, stop_when_done=False,
+                           on_sample=lambda s: log.poll(), stop=finished)
+    except KeyboardInterrupt:
+        interrupted = True  # keep going: everything measured so far is written below
+        timing["sim_time_s"] = sim.simulator.get_context().get_time()
+    finally:
+        recorder.close()
+        log.close()
+        if bar:
+            bar.close()
+    wall = time.time() - wall0
+    smap = sim.eval(sim.mapper, "stiffness_map")
+    status = sim.eval(sim.planner, "planner_status")
+    metrics = {
+        "scenario": scenario.name,
+        "planner": config.planner.kind,
+        "seed": config.planner.planner.seed,
+        "distance_walked_m": float(status[0]),
+        "distance_budget_m": budget,
+        "sim_time_s": float(timing["sim_time_s"]),
+        "wall_time_s": wall,
+        "realtime_factor": float(timing["sim_time_s"]) / max(wall, 1e-9),
+        "paths_planned": int(status[1]),
+        "planner_finished": bool(status[2] > 0.5),
+        "fell": bool(timing.get("fell", False)),
+        "interrupted": interrupted,
+        "map_observations": int(smap.n_obs),
+    }
+    metrics.update({k: v for k, v in log.summary(after=gait.start_delay).items()})
+    metrics.update(score_run(smap, scenario, log))
+    metrics.update(recorder.localisation_error())
+    if out:
+        truth = scn.ground_truth(scenario)
+        write_map_npz(out / "map.npz", smap)
+        walked = recorder.array()[:, 1:3]
+        ff = {k: np.array([r[k] for r in log.rows], float) for k in ("x", "y", "rho", "accepted")} if log.rows else None
+        plot_map_png(out / "map.png", smap, truth_rho=truth.rho, footfalls=ff, walked=walked,
+                     title=f"tercap explore --planner {config.planner.kind} on {scenario.name}: "
+                           f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
+        footfall_map(out / "footfalls.png", scenario, log.rows, walked,
+                     title=f"Footfalls on {scenario.name} ({config.planner.kind})")
+        if replay:
+            sim.save_replay(out / replay if not pathlib.Path(replay).is_absolute() else replay)
+    metrics["_sim"], metrics["_log"], metrics["_recorder"], metrics["_map"] = sim, log, recorder, smap
+    return metrics
