@@ -145,14 +145,18 @@ class ContactEstimator(LeafSystem):
         else:
             self._u = self.DeclareVectorInputPort("contact_sensor", NUM_LEGS)
         self._xd = self.DeclareDiscreteState(NUM_LEGS)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
+        # An unrestricted update (not a discrete one) so the estimator reads its input before
+        # the other stages' updates at the same tick, as the EFSM and the run logger do: a
+        # discrete update would see joint torques already moved by the gait controller's new
+        # set point, and a replayed log could not reproduce it.
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
         self.DeclareStateOutputPort("contact", self._xd)
 
-    def _update(self, context, discrete_state):
+    def _update(self, context, state):
         previous = context.get_discrete_state(self._xd).value() > 0.5
         c = estimate_contact(self.config, self._u.Eval(context), previous)
-        discrete_state.set_value(self._xd, c.astype(float))
+        state.get_mutable_discrete_state(self._xd).SetFromVector(c.astype(float))
 
 
 class ContactSensorSim(LeafSystem):

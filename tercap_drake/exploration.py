@@ -18,10 +18,9 @@ import numpy as np
 from tercap_drake import map_scoring
 from tercap_drake import scenario as scn
 from tercap_drake.footfall_log import FootfallLog
-from tercap_drake.map_io import plot_map_png, write_map_npz
 from tercap_drake.meshcat_markers import FootfallMarkers
 from tercap_drake.plots import footfall_map
-from tercap_drake.walking import TrajectoryRecorder, run_until
+from tercap_drake.walking import TrajectoryRecorder, open_run_log, run_until, write_map_outputs
 
 
 def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> dict:
@@ -34,7 +33,8 @@ def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> d
 
 
 def run_explore(scenario, config, *, duration: float | None = None, meshcat=None, out_dir=None,
-                replay: str | pathlib.Path | None = "replay.html", progress: bool = True) -> dict:
+                replay: str | pathlib.Path | None = "replay.html", progress: bool = True,
+                log_path=None) -> dict:
     """Explore ``scenario`` with ``config.planner``; returns the metrics (issue 6 keys + extras)."""
     from diagrams.simulation import SimulationDiagram, make_meshcat
     from tercap_drake.commands.common import SimProgress
@@ -48,6 +48,9 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     sim.add_gait()
     sim.add_mapper()
     sim.add_planner()
+    writer = open_run_log(log_path, config, scenario) if log_path else None
+    if writer is not None:
+        sim.add_run_logger(writer, config.perception.efsm.rate_hz)
     sim.build()
     sim.simulator.Initialize()
     sim.start_recording()
@@ -81,6 +84,8 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     finally:
         recorder.close()
         log.close()
+        if writer is not None:
+            writer.close()
         if bar:
             bar.close()
     wall = time.time() - wall0
@@ -105,13 +110,10 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     metrics.update(score_run(smap, scenario, log))
     metrics.update(recorder.localisation_error())
     if out:
-        truth = scn.ground_truth(scenario)
-        write_map_npz(out / "map.npz", smap)
         walked = recorder.array()[:, 1:3]
-        ff = {k: np.array([r[k] for r in log.rows], float) for k in ("x", "y", "rho", "accepted")} if log.rows else None
-        plot_map_png(out / "map.png", smap, truth_rho=truth.rho, footfalls=ff, walked=walked,
-                     title=f"tercap explore --planner {config.planner.kind} on {scenario.name}: "
-                           f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
+        write_map_outputs(out, smap, scenario, log, walked,
+                          title=f"tercap explore --planner {config.planner.kind} on {scenario.name}: "
+                                f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
         footfall_map(out / "footfalls.png", scenario, log.rows, walked,
                      title=f"Footfalls on {scenario.name} ({config.planner.kind})")
         if replay:

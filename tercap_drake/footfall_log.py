@@ -19,7 +19,7 @@ TRUE_CONTACT_N = 1.0  # a foot carrying more than this (Drake's contact force) i
 
 
 def measurement_row(m: FootholdMeasurement, scenario, table) -> dict:
-    material, rigid = scn.truth_at(scenario, m.x, m.y, table)
+    material, rigid = scn.truth_at(scenario, m.x, m.y, table) if scenario is not None else ("", "")
     return {"time": m.time, "leg": m.leg, "sequence": m.sequence, "x": m.x, "y": m.y, "K": m.K,
             "rse": m.rse, "mse": m.mse, "rho": m.rho, "accepted": m.accepted,
             "reject_reason": m.reject_reason, "truth_material": material, "truth_rigid": rigid}
@@ -36,10 +36,12 @@ class FootfallLog:
     """Collects foothold measurements (writing footfalls.csv as they come) and, in simulation,
     the true stance intervals of every foot, to score the EFSM and the classification."""
 
-    def __init__(self, sim, csv_path=None, *, truth: bool = True):
+    def __init__(self, sim, csv_path=None, *, truth: bool = True, scenario=None):
+        """``truth``: also track the plant's contacts (simulation only). ``scenario`` labels the
+        rows with the ground-truth material (default: the simulation's; None: unlabelled)."""
         self.sim = sim
-        self.scenario = sim.scenario
-        self.table = scn.resolve_materials(sim.scenario)
+        self.scenario = scenario if scenario is not None else getattr(sim, "scenario", None)
+        self.table = scn.resolve_materials(self.scenario) if self.scenario is not None else {}
         self.measurements: list[FootholdMeasurement] = []
         self.sequences = []
         self.rows: list[dict] = []

@@ -150,6 +150,24 @@ def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict
     }
 
 
+def open_run_log(path, config, scenario):
+    """A run log (hardware_interface.run_log) of a simulated run, with the run config."""
+    from hardware_interface.run_log import RunLogWriter
+    return RunLogWriter(path, source="sim", rate_hz=config.perception.efsm.rate_hz,
+                        scenario=scenario.name, config=dataclasses.asdict(config))
+
+
+def write_map_outputs(out_dir, smap, scenario, log, walked, title: str) -> None:
+    """map.npz and map.png (ground truth | mean | std with the footfalls and the walked path)."""
+    from tercap_drake import scenario as scn
+    from tercap_drake.map_io import plot_map_png, write_map_npz
+    write_map_npz(out_dir / "map.npz", smap)
+    ff = ({k: np.array([r[k] for r in log.rows], float) for k in ("x", "y", "rho", "accepted")}
+          if log.rows else None)
+    truth = scn.ground_truth(scenario).rho if scenario is not None else None
+    plot_map_png(out_dir / "map.png", smap, truth_rho=truth, footfalls=ff, walked=walked, title=title)
+
+
 def warmup_time(gait_config) -> float:
     """Start delay plus the first gait cycle: footfalls before it begin from standing (the
     EFSM never saw those feet land), so calibration statistics start after it."""
@@ -173,11 +191,13 @@ def estimate_duration(path, gait_config) -> float:
 
 def run_walk(scenario, config, path, *, path_name: str = "", duration: float | None = None,
              meshcat=None, out_dir=None, replay=None, progress: bool = True,
-             perception: bool = True, stop_after_footfalls: int | None = None) -> dict:
+             perception: bool = True, stop_after_footfalls: int | None = None,
+             log_path=None) -> dict:
     """Build the walking diagram (robot, perception, gait), walk ``path``, write
     trajectory.csv, footfalls.csv, top_view.png and footfalls.png in ``out_dir`` and return the
-    metrics (the issue's keys plus extras). With ``stop_after_footfalls`` the walk ends once
-    that many footfalls were measured after the warm-up (the first gait cycle)."""
+    metrics (the issue's keys plus extras). With perception the GP mapper runs too and map.npz /
+    map.png are written. With ``stop_after_footfalls`` the walk ends once that many footfalls were
+    measured after the warm-up (the first gait cycle). ``log_path``: a run log for `tercap replay`."""
     import pathlib
 
     from diagrams.simulation import SimulationDiagram
@@ -190,6 +210,11 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     sim = SimulationDiagram(scenario, config, meshcat=meshcat, perception=perception)
     sim.add_gait(config.gait)
     sim.add_fixed_path(path)
+    if perception:
+        sim.add_mapper()
+    writer = open_run_log(log_path, config, scenario) if log_path else None
+    if writer is not None:
+        sim.add_run_logger(writer, config.perception.efsm.rate_hz)
     sim.build()
     sim.simulator.Initialize()
     sim.start_recording()
@@ -212,6 +237,8 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
         recorder.close()
         if log:
             log.close()
+        if writer is not None:
+            writer.close()
         if bar:
             bar.close()
     metrics = {"path": path_name, "scenario": scenario.name, "sim_time_s": timing["sim_time_s"],
@@ -233,6 +260,8 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
         if log is not None:
             footfall_map(out_dir / "footfalls.png", scenario, log.rows, A[:, 1:3],
                          title=f"Footfall stiffness on {scenario.name} ({path_name})")
+            write_map_outputs(out_dir, sim.eval(sim.mapper, "stiffness_map"), scenario, log, A[:, 1:3],
+                              title=f"GP stiffness map after tercap walk --path {path_name} on {scenario.name}")
     if replay:
         sim.save_replay(replay)
     metrics["_sim"] = sim

@@ -66,11 +66,15 @@ def test_estimator_system_grf_with_hysteresis():
     ctx = est.CreateDefaultContext()
     out = est.GetOutputPort("contact")
     assert out.Eval(ctx).tolist() == [0.0] * 6
-    for fz, expected in (([6, 3, 0, 6, 3, 0], [1, 0, 0, 1, 0, 0]),
-                         ([3, 3, 3, 0.5, 6, 6], [1, 0, 0, 0, 1, 1]),
-                         ([0.5] * 6, [0] * 6)):
+    est.GetInputPort("F_B").FixValue(ctx, _F_B([0.0] * 6))
+    sim = Simulator(est, ctx)
+    sim.Initialize()
+    period = 1.0 / est.config.rate_hz
+    for k, (fz, expected) in enumerate((([6, 3, 0, 6, 3, 0], [1, 0, 0, 1, 0, 0]),
+                                        ([3, 3, 3, 0.5, 6, 6], [1, 0, 0, 0, 1, 1]),
+                                        ([0.5] * 6, [0] * 6))):
         est.GetInputPort("F_B").FixValue(ctx, _F_B(fz))
-        ctx.SetDiscreteState(est.EvalUniquePeriodicDiscreteUpdate(ctx).value())
+        sim.AdvanceTo((k + 1) * period)  # one tick: the update at k * period reads fz
         assert out.Eval(ctx).tolist() == expected
 
 

@@ -17,6 +17,8 @@ def add_arguments(parser) -> None:
                              "or 12 m)")
     parser.add_argument("--seed", type=int, default=None, help="planner seed (positive integer)")
     parser.add_argument("--duration", type=float, default=None, help="cap on simulated seconds")
+    parser.add_argument("--log", default=None, metavar="FILE",
+                        help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
     common.add_output_args(parser, "runs/explore", replay=False)
 
 
@@ -34,7 +36,7 @@ def run(args) -> int:
             raise SystemExit("tercap explore: --seed must be a positive integer")
         config.planner.planner.seed = args.seed
     meshcat = common.meshcat_if_asked(args)
-    m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out)
+    m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out, log_path=args.log)
     for k in ("_sim", "_log", "_recorder", "_map"):
         m.pop(k)
     write_json(out / "metrics.json", m)

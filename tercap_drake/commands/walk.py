@@ -19,6 +19,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--angle", type=float, default=90.0, help="turn angle [deg]")
     parser.add_argument("--side", type=float, default=1.0, help="square side [m]")
     parser.add_argument("--spacing", type=float, default=0.5, help="lawnmower lane spacing [m]")
+    parser.add_argument("--log", default=None, metavar="FILE",
+                        help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
     common.add_output_args(parser, "runs/walk")
 
 
@@ -29,7 +31,7 @@ def run(args) -> int:
                            side=args.side, spacing=args.spacing)
     meshcat = common.meshcat_if_asked(args)
     metrics = run_walk(scenario, config, path, path_name=args.path, duration=args.duration,
-                       meshcat=meshcat, out_dir=out, replay=args.replay)
+                       meshcat=meshcat, out_dir=out, replay=args.replay, log_path=args.log)
     for k in ("_sim", "_recorder", "_log"):
         metrics.pop(k)
     write_json(out / "metrics.json", metrics)
