@@ -11,7 +11,9 @@ localised base pose X_MB into Cartesian foot states:
   leg's own links (gravity expressed in B through X_MB's rotation). Removing the leg's weight
   is what lets a raised leg read ~0 N instead of the thesis' -7..-10 N (Tables 2, 3).
 
-The stage sees only what a real Daisy also gives; it never reads simulator internals.
+The stage sees only what a real Daisy also gives; it never reads simulator internals. A leg at a
+kinematic singularity (stretched straight, e.g. all-zero joint readings before the first real
+feedback) gets NaN forces rather than a division by ~0.
 """
 
 import numpy as np
@@ -22,6 +24,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from tercap_drake import daisy as d
 
 GRAVITY_M = np.array([0.0, 0.0, -d.GRAVITY])
+SINGULAR_DET = 1e-6  # m^3; the nominal stance has |det J| ~ 0.03
 
 
 def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray) -> np.ndarray:
@@ -31,7 +34,13 @@ def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray) -> np.ndarray:
     g_B = np.asarray(R_MB, float).T @ GRAVITY_M
     J = d.foot_jacobians_all(q)
     rhs = (tau + d.gravity_torques_all(q, g_B)).reshape(d.NUM_LEGS, 3, 1)
-    return -np.linalg.solve(np.transpose(J, (0, 2, 1)), rhs)[..., 0]
+    # A stretched or folded leg (|det J| ~ 0) cannot tell its foot force from its torques: its
+    # row is NaN (read as "no contact" downstream) instead of a huge, meaningless number.
+    ok = np.abs(np.linalg.det(J)) > SINGULAR_DET
+    F = np.full((d.NUM_LEGS, 3), np.nan)
+    if np.any(ok):
+        F[ok] = -np.linalg.solve(np.transpose(J[ok], (0, 2, 1)), rhs[ok])[..., 0]
+    return F
 
 
 def observe(q, v, tau, X_MB: RigidTransform):

@@ -7,6 +7,7 @@ the key (``tercap_drake.config.load_typed``). ``docs/configuration.md`` lists ev
 
 import dataclasses
 
+from hardware_interface.hebi_system import HebiConfig
 from tercap_drake.config import ConfigError, load_typed
 from tercap_drake.contact import ContactConfig, ContactSensorConfig
 from tercap_drake.efsm import EfsmConfig
@@ -44,6 +45,7 @@ class RunConfig:
     perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
     mapping: GpMapConfig = dataclasses.field(default_factory=GpMapConfig)
     planner: PlannerSystemConfig = dataclasses.field(default_factory=PlannerSystemConfig)
+    hardware: HebiConfig = dataclasses.field(default_factory=HebiConfig)
 
     def validate(self) -> "RunConfig":
         if self.perception.localisation not in LOCALISATION_SOURCES:

@@ -72,3 +72,10 @@ def test_tercap_stand_observer_matches_contact_results(scenario, tmp_path):
         assert np.all(np.abs(obs - con) <= np.maximum(0.03 * np.abs(con), 1.0))
         raised = [i for i in range(6) if i not in stance]
         assert np.all(np.abs(con[raised]) < 1e-6)
+
+
+def test_singular_leg_reads_nan_not_a_crash():
+    q = d.nominal_joint_positions()
+    q[3:6] = 0.0  # leg 1 stretched straight out: its Jacobian is singular
+    F = observe(q, np.zeros(18), np.ones(18), RigidTransform())[3]
+    assert np.all(np.isnan(F[1])) and np.all(np.isfinite(np.delete(F, 1, axis=0)))

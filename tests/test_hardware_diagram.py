@@ -1,0 +1,48 @@
+"""The hardware diagram on hebi-py's imitation group: the same pipeline as in simulation with the
+HEBI system as the robot block (issue: hardware, items 3 and 5)."""
+
+import json
+
+import numpy as np
+
+from diagrams.hardware import HardwareDiagram
+from hardware_interface.dry_run import make_imitation_group
+from hardware_interface.run_log import read_run_log
+from tercap_drake import scenario as scn
+from tercap_drake.cli import main as tercap
+from tercap_drake.messages import Path
+from tercap_drake.run_config import RunConfig
+
+
+def test_hardware_diagram_has_the_simulation_pipeline():
+    cfg = RunConfig()
+    cfg.hardware.require_module_info = False
+    cfg.perception.localisation = "odometry"
+    hd = HardwareDiagram(make_imitation_group(), scn.load_scenario("mattress"), cfg)
+    hd.add_gait()
+    hd.add_fixed_path(Path.from_array([[0.8, 2.3, 0.0], [1.3, 2.3, 0.0]], id=1))
+    hd.add_mapper()
+    names = {s.get_name() for s in hd.builder.GetSystems()}
+    assert {"robot", "observer", "leg_odometry", "contact_estimator", "efsm", "stiffness_extractor",
+            "gp_mapper", "gait"} <= names
+    diagram, simulator = hd.build()
+    simulator.set_target_realtime_rate(0.0)  # as fast as possible for the test
+    simulator.Initialize()
+    simulator.AdvanceTo(0.2)
+    # The imitation group echoes commands: measured joints follow the gait's set points.
+    ctx = hd.robot.GetMyContextFromRoot(simulator.get_context())
+    q = hd.robot.GetOutputPort("q").Eval(ctx)
+    q_d = hd.gait.GetOutputPort("desired_state").Eval(hd.gait.GetMyContextFromRoot(simulator.get_context()))[:18]
+    np.testing.assert_allclose(q, q_d, atol=0.05)
+    assert hd.robot.status(ctx)["commands_sent"] >= 40
+
+
+def test_tercap_hardware_imitation_runs_logs_and_reports_its_rate(tmp_path, capsys):
+    out = tmp_path / "hw"
+    assert tercap(["hardware", "--imitation", "--duration", "1.5", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["imitation"] and not m["faulted"] and m["commands_sent"] > 0
+    assert "effective command rate" in capsys.readouterr().out
+    log = read_run_log(out / "run_log.jsonl")
+    assert log.header["source"] == "hardware" and len(log) > 100 and log.X_MB is not None
+    assert tercap(["replay", str(out / "run_log.jsonl"), "--out", str(tmp_path / "rep")]) == 0
