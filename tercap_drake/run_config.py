@@ -60,3 +60,13 @@ class RunConfig:
 
 def load_run_config(path=None) -> RunConfig:
     return (load_typed(RunConfig, path=path) if path else RunConfig()).validate()
+
+
+def default_config_yaml() -> str:
+    """Every key of the run configuration with its default, as YAML (docs/configuration.md)."""
+    import yaml
+    return yaml.safe_dump(dataclasses.asdict(RunConfig().validate()), sort_keys=False)
+
+
+if __name__ == "__main__":
+    print(default_config_yaml(), end="")

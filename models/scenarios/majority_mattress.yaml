@@ -6,6 +6,6 @@ patches:
   - {material: plank, center: [1.2, 3.7], size: [1.2, 0.3]}
   - {material: plank, center: [3.7, 1.4], size: [0.3, 1.2]}
 buried:
-  - {material: plate, center: [3.2, 3.3], size: [0.4, 0.4], depth: 0.03}
-  - {material: plate, center: [1.4, 1.5], size: [0.4, 0.4], depth: 0.03}
+  - {material: plate, center: [3.2, 3.3], size: [0.4, 0.4], depth: 0.02}
+  - {material: plate, center: [1.4, 1.5], size: [0.4, 0.4], depth: 0.02}
 start: {xy: [0.6, 0.6], yaw: 0.0}
