@@ -22,7 +22,8 @@ def measurement_row(m: FootholdMeasurement, scenario, table) -> dict:
     material, rigid = scn.truth_at(scenario, m.x, m.y, table) if scenario is not None else ("", "")
     return {"time": m.time, "leg": m.leg, "sequence": m.sequence, "x": m.x, "y": m.y, "K": m.K,
             "rse": m.rse, "mse": m.mse, "rho": m.rho, "accepted": m.accepted,
-            "reject_reason": m.reject_reason, "truth_material": material, "truth_rigid": rigid}
+            "reject_reason": m.reject_reason, "truth_material": material, "truth_rigid": rigid,
+            "fit": m.fit}
 
 
 @dataclasses.dataclass

@@ -45,7 +45,7 @@ class PlannerSystemConfig:
     kind: str = "cmaes"            # cmaes | adaptive | lawnmower | waypoints
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     rate_hz: float = 10.0          # update rate (distance bookkeeping, consumption check)
-    end_tolerance: float = 0.05    # [m] last node this close counts as reached
+    end_tolerance: float = 0.25    # [m] last node this close: plan the next path (> one step)
     travel_deadband: float = 0.02  # [m] smallest move added to the distance walked
     waypoints: list[list[float]] = dataclasses.field(default_factory=list)  # [x, y, yaw] in M
 
@@ -126,7 +126,14 @@ class PlannerSystem(LeafSystem):
                 path = holder.last_path  # this tick was already planned (a repeated evaluation)
             else:
                 smap = self._map.Eval(context) if self._map.HasValue(context) else self._prior
-                out = holder.core.next_path(smap, (x, y, yaw), walked)
+                # Consumed early (the robot is heading for the last node, within end_tolerance):
+                # plan on from that node, so the gait gets the next path before it stops and
+                # walks on without a halt (a halt costs two settling half cycles per replan).
+                start = (x, y, yaw)
+                if path.nodes and not path.final:
+                    last = path.nodes[-1]
+                    start = (last.x, last.y, last.yaw)
+                out = holder.core.next_path(smap, start, walked)
                 nodes, final = out if out is not None else (np.array([[x, y, yaw]]), True)
                 path = Path.from_array(nodes, id=path.id + 1, final=bool(final))
                 holder.last_path = path

@@ -15,7 +15,7 @@ from typing import Any, Iterable
 import numpy as np
 
 FOOTFALL_COLUMNS = ["time", "leg", "sequence", "x", "y", "K", "rse", "mse", "rho", "accepted",
-                    "reject_reason", "truth_material", "truth_rigid"]
+                    "reject_reason", "truth_material", "truth_rigid", "fit"]
 
 
 class CsvRecorder:
@@ -70,7 +70,7 @@ def read_footfalls(path: str | pathlib.Path) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     for c in FOOTFALL_COLUMNS:
         vals = [r.get(c, "") for r in rows]
-        if c in ("reject_reason", "truth_material"):
+        if c in ("reject_reason", "truth_material", "fit"):
             out[c] = np.array(vals, dtype=object)
         else:
             out[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals], float)

@@ -25,6 +25,11 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
+   before the fit, a ramp that sank at least twice ``rigid_extension`` but whose upper half (force
+   above half its peak) extends less than ``rigid_extension`` is rigid too (``buried_check``):
+   the foot sank into a soft layer and then
+   stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
+   without this check the quality gates would reject exactly the footfalls that found the object;
 4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
    stiffness scale (Table 5 means by default).
 
@@ -86,6 +91,7 @@ class StiffnessExtractorConfig:
     max_force_jump: float = 40.0
     max_displacement_jump: float = 0.01
     peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
+    buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
     max_rse: float = 35.0
     max_mse: float = 85.0
     outbox_length: int = OUTBOX_LENGTH
@@ -203,12 +209,13 @@ def fit_stiffness(dz, fz):
 
 
 def _measurement(seq, id, *, K=math.nan, rse=math.nan, mse=math.nan, rho=math.nan, rigid=False,
-                 reason=""):
+                 reason="", fit=None):
     t0 = float(seq.t[0]) if len(seq.t) else math.nan
     return FootholdMeasurement(id=int(id), time=t0, leg=int(seq.leg), sequence=int(seq.sequence),
                                x=float(seq.R[0]), y=float(seq.R[1]), K=float(K), rse=float(rse),
                                mse=float(mse), rho=float(rho), rigid=bool(rigid),
-                               accepted=reason == "", reject_reason=reason)
+                               accepted=reason == "", reject_reason=reason,
+                               fit=fit if fit is not None else ("linear" if reason == "" else ""))
 
 
 def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig):
@@ -243,13 +250,17 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     if reason:
         return _measurement(sequence, id, reason=reason)
     if float(np.max(dz) - np.min(dz)) < c.rigid_extension:  # Check 3: rigid, accepted
-        return _measurement(sequence, id, rho=0.0, rigid=True)
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid")
     if _discontinuous(sequence, dz, c):
         return _measurement(sequence, id, reason="discontinuity")
     w = fit_window(sequence, c.peak_drop)
     dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
     if len(dzw) < max(c.min_fit_samples, 3):
         return _measurement(sequence, id, reason="short_fit_window")
+    if (c.buried_check and float(np.ptp(dzw)) >= 2 * c.rigid_extension
+            and loaded_extension(dzw, fzw) < c.rigid_extension):
+        # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
     if float(np.ptp(dzw)) <= 0.0:
         return _measurement(sequence, id, reason="degenerate_fit")
     K, _, rse, mse = fit_stiffness(dzw, fzw)
@@ -263,6 +274,13 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     if mse > c.max_mse:
         return _measurement(sequence, id, reason="mse", **stats)
     return _measurement(sequence, id, rho=min(float(t_k[sequence.leg]) / K, 1.0), **stats)
+
+
+def loaded_extension(dz, fz, fraction: float = 0.5) -> float:
+    """How far the foot still sinks while the force climbs from ``fraction`` of its peak to the
+    peak [m]: a few millimetres when something hard lies under a soft layer."""
+    loaded = fz >= fraction * float(np.max(fz))
+    return float(np.ptp(dz[loaded])) if loaded.any() else math.nan
 
 
 # --------------------------------------------------------------------------- system

@@ -225,3 +225,19 @@ def test_efsm_to_extractor_on_soft_and_stiff_legs():
             assert not m.rigid and m.K == pytest.approx(2300.0, rel=0.05)
         else:
             assert m.rigid and m.rho == 0.0
+
+
+def test_a_plate_under_the_soft_layer_is_rigid_not_a_bad_fit():
+    # Soft for 2 cm (a mattress), then the foot stands on a plate: the load climbs with the
+    # foot barely moving. One line fits this badly; the buried check keeps it as rigid.
+    n = 300
+    k = np.arange(n)
+    F = 80.0 * np.minimum(k / 150.0, 1.0)
+    dz = np.where(F < 25.0, 0.02 * F / 25.0, 0.02 + 0.0005 * (F - 25.0) / 55.0)
+    seq = FootfallSequence(id=1, leg=4, sequence=1, R=(2.0, 1.0, 0.025), t=frozen_array(3.0 + k * DT),
+                           z=frozen_array(0.025 - dz), fz=frozen_array(F),
+                           phase=frozen_array(np.where(k < 60, Phase.LND, Phase.WAS), int))
+    m = extract(seq, CFG)
+    assert m.accepted and m.rigid and m.rho == 0.0 and m.fit == "buried_rigid"
+    off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, buried_check=False))
+    assert not off.accepted and off.reject_reason in ("rse", "mse")  # what the thesis' gates do
