@@ -14,6 +14,8 @@ the same stages, wired the same way:
 Subclasses provide the robot, the localisation source and (optionally) the contact sensor.
 """
 
+import dataclasses
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder
@@ -38,7 +40,7 @@ class PipelineDiagram:
         self.builder = DiagramBuilder()
         self.visualizer = None
         self.gait = self.efsm = self.extractor = self.contact = self.mapper = self.planner = None
-        self.localisation = None
+        self.localisation = self.odometry_monitor = None
         b = self.builder
         self.robot = self._add_robot()
         if self._feedforward_needed():
@@ -107,6 +109,20 @@ class PipelineDiagram:
         b.Connect(self.observer.GetOutputPort("p_MF"), self.efsm.GetInputPort("p_MF"))
         self.extractor = b.AddNamedSystem("stiffness_extractor", StiffnessExtractor(pcfg.extractor))
         b.Connect(self.efsm.GetOutputPort("footfall_sequences"), self.extractor.GetInputPort("footfall_sequences"))
+
+    def add_odometry_monitor(self, pcfg, initial_xyz, initial_yaw):
+        """Leg odometry alongside another localisation, to report its drift (needs perception)."""
+        if isinstance(self.localisation, LegOdometry):
+            self.odometry_monitor = self.localisation
+            return self.localisation
+        cfg = dataclasses.replace(pcfg.odometry, initial_xyz=list(initial_xyz), initial_yaw=initial_yaw)
+        odo = self.builder.AddNamedSystem("odometry_monitor", LegOdometry(cfg))
+        b = self.builder
+        b.Connect(self.robot.GetOutputPort("q"), odo.GetInputPort("q"))
+        b.Connect(self.robot.GetOutputPort("body_orientation"), odo.GetInputPort("body_orientation"))
+        b.Connect(self.contact.GetOutputPort("contact"), odo.GetInputPort("contact"))
+        self.odometry_monitor = odo
+        return odo
 
     def connect_desired_state(self, port) -> None:
         self.builder.Connect(port, self.robot.GetInputPort("desired_state"))

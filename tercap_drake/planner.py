@@ -642,7 +642,9 @@ class LocalPlanner:
         return tr * budget_penalty(length, budget, w) * (1.0 + w * out / (budget * budget)), tr
 
     def plan(self, smap: StiffnessMap, state: WalkState, end, budget: float | None = None,
-             seed: int | None = None) -> LocalPlan:
+             seed: int | None = None, history: list | None = None) -> LocalPlan:
+        """Optimise the local path. ``history``, if given, receives one (iteration, candidate
+        node arrays (P, N, 3), fitness (P,)) per CMA-ES generation (for figures like Fig 32)."""
         import cma
         from threadpoolctl import threadpool_limits
         cfg = self.cfg
@@ -668,6 +670,8 @@ class LocalPlanner:
                 X = es.ask()
                 f, tr = evaluate(X)
                 es.tell(X, f.tolist())
+                if history is not None:
+                    history.append((es.countiter, self.nodes(np.asarray(X), start, end, B), np.asarray(f)))
                 n_eval += len(X)
                 i = int(np.argmin(f))
                 if f[i] < best[0]:

@@ -38,6 +38,7 @@ class TrajectoryRecorder:
         self.sim = sim
         self.samples: list[Sample] = []
         self.estimates: list[tuple] = []   # localisation's planar pose (x, y, yaw) per sample
+        self.odometry: list[tuple] = []    # leg odometry's planar pose, when it runs
         self._csv = CsvRecorder(csv_path, TRAJECTORY_COLUMNS) if csv_path else None
 
     def sample(self) -> Sample:
@@ -55,6 +56,8 @@ class TrajectoryRecorder:
         port = sim.X_MB_port
         self.estimates.append(planar_pose(port.Eval(port.get_system().GetMyContextFromRoot(
             sim.simulator.get_context()))))
+        if getattr(sim, "odometry_monitor", None) is not None:
+            self.odometry.append(planar_pose(sim.eval(sim.odometry_monitor, "X_MB")))
         if self._csv:
             self._csv.write([t, *s.pose, *phase, s.target])
         return s
@@ -69,14 +72,21 @@ class TrajectoryRecorder:
             self._csv.close()
 
     def localisation_error(self) -> dict:
-        """Planar error of the pipeline's X_MB against the simulator's truth: final and largest,
-        and the drift per metre walked (for leg odometry, the thesis' vision-denied case)."""
+        """Planar error of the pipeline's X_MB against the simulator's truth (final, largest),
+        and the drift of leg odometry (the thesis' vision-denied localisation), final and per
+        metre walked, when it ran (as the localisation or alongside it)."""
         truth = np.array([[s.pose[0], s.pose[1]] for s in self.samples])
         est = np.array([[e[0], e[1]] for e in self.estimates])
         err = np.linalg.norm(est - truth, axis=1)
         dist = float(np.sum(np.linalg.norm(np.diff(truth, axis=0), axis=1)))
-        return {"localisation_error_final_m": float(err[-1]), "localisation_error_max_m": float(err.max()),
-                "odometry_drift_m": float(err[-1]), "odometry_drift_per_m": float(err[-1] / max(dist, 1e-9))}
+        out = {"localisation_error_final_m": float(err[-1]), "localisation_error_max_m": float(err.max())}
+        if len(self.odometry) == len(truth):
+            odo = np.linalg.norm(np.array([[o[0], o[1]] for o in self.odometry]) - truth, axis=1)
+            yaw = np.array([limit_angle(o[2] - s.pose[5]) for o, s in zip(self.odometry, self.samples)])
+            out.update({"odometry_drift_m": float(odo[-1]), "odometry_drift_max_m": float(odo.max()),
+                        "odometry_drift_per_m": float(odo[-1] / max(dist, 1e-9)),
+                        "odometry_yaw_drift_rad": float(abs(yaw[-1]))})
+        return out
 
     def array(self) -> np.ndarray:
         return np.array([[s.t, *s.pose] for s in self.samples])
@@ -212,6 +222,8 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     sim.add_fixed_path(path)
     if perception:
         sim.add_mapper()
+        sim.add_odometry_monitor(config.perception, [*scenario.start.xy, d.NOMINAL_BODY_HEIGHT],
+                                 scenario.start.yaw)
     writer = open_run_log(log_path, config, scenario) if log_path else None
     if writer is not None:
         sim.add_run_logger(writer, config.perception.efsm.rate_hz)
