@@ -72,8 +72,9 @@ def lawnmower(x_min: float, x_max: float, y_min: float, y_max: float, spacing: f
     return np.array(nodes)
 
 
-def arena_lawnmower(scenario, spacing: float, margin: float = 0.4, **kw) -> np.ndarray:
-    """Lawnmower over the whole arena, ``margin`` in from its edges, from the start corner."""
+def arena_lawnmower(scenario, spacing: float, margin: float = 0.6, **kw) -> np.ndarray:
+    """Lawnmower over the whole arena from the start corner, ``margin`` in from its edges (the
+    stance radius, 0.55 m, plus a little: every foot stays on the arena's terrain)."""
     W, H = scenario.arena.size
     sx, sy = scenario.start.xy
     corner = (0 if sx < W / 2 else 1, 0 if sy < H / 2 else 1)

@@ -25,8 +25,10 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
-   before the fit, a ramp that sank at least twice ``rigid_extension`` but whose upper half (force
-   above half its peak) extends less than ``rigid_extension`` is rigid too (``buried_check``):
+   before the fit, a ramp that sank at least twice ``rigid_extension`` but whose loaded part
+   (force above ``buried_fraction`` = 65% of its peak) extends less than ``rigid_extension`` is
+   rigid too (``buried_check``; on the mattress that part still sinks 6-9 mm, on a plate 2 cm
+   under the surface 0-0.3 mm):
    the foot sank into a soft layer and then
    stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
@@ -92,6 +94,7 @@ class StiffnessExtractorConfig:
     max_displacement_jump: float = 0.01
     peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
+    buried_fraction: float = 0.65  # "loaded": force above this fraction of the ramp's peak
     max_rse: float = 35.0
     max_mse: float = 85.0
     outbox_length: int = OUTBOX_LENGTH
@@ -258,7 +261,7 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     if len(dzw) < max(c.min_fit_samples, 3):
         return _measurement(sequence, id, reason="short_fit_window")
     if (c.buried_check and float(np.ptp(dzw)) >= 2 * c.rigid_extension
-            and loaded_extension(dzw, fzw) < c.rigid_extension):
+            and loaded_extension(dzw, fzw, c.buried_fraction) < c.rigid_extension):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
     if float(np.ptp(dzw)) <= 0.0:
