@@ -260,8 +260,11 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
     if len(dzw) < max(c.min_fit_samples, 3):
         return _measurement(sequence, id, reason="short_fit_window")
-    if (c.buried_check and float(np.ptp(dzw)) >= 2 * c.rigid_extension
-            and loaded_extension(dzw, fzw, c.buried_fraction) < c.rigid_extension):
+    ext, loaded = float(np.ptp(dzw)), loaded_extension(dzw, fzw, c.buried_fraction)
+    # A linear spring spends (1 - buried_fraction) of its displacement on the loaded part; a foot
+    # standing on a plate under a soft layer spends almost none.
+    if (c.buried_check and ext >= 2 * c.rigid_extension and loaded < c.rigid_extension
+            and loaded < 0.15 * ext):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
     if float(np.ptp(dzw)) <= 0.0:
