@@ -37,10 +37,15 @@ from tercap_drake.planner import KinematicGait, PlannerConfig, WalkState, make_p
 
 @dataclasses.dataclass
 class MeasurementModelConfig:
-    """Foothold noise model (placeholder values until the physics runs measure them)."""
-    reject_prob: float = 0.05   # footfalls the extractor would reject (no measurement)
-    soft_mean: float = 1.0      # rho on the majority soft terrain (1 = reference mattress)
-    soft_std: float = 0.12      # its spread
+    """Foothold noise model, measured on the physics runs (tercap explore on majority_mattress,
+    after the first gait cycle): 25-30% of footfalls rejected (more over buried plates, whose
+    landings are abrupt), soft footfalls rho 0.94 +- 0.15 after clipping at 1 with about 2%
+    reading stiffer than 0.5, rigid ground and plates rho = 0."""
+    reject_prob: float = 0.25   # soft footfalls the extractor rejects (no measurement)
+    stiff_reject_prob: float = 0.35  # the same over rigid ground or a buried object
+    soft_mean: float = 1.0      # rho on the majority soft terrain (1 = reference mattress), before clipping
+    soft_std: float = 0.15      # its spread
+    false_stiff_prob: float = 0.02  # soft footfalls that read uniformly in [0, 0.5)
     stiff_mean: float = 0.0     # rho on rigid ground or over a buried object
     stiff_std: float = 0.05
     foot_radius: float = 0.025  # [m] disk whose stiff fraction mixes the two
@@ -94,9 +99,12 @@ class MeasurementModel:
         c, n = self.cfg, len(np.asarray(xy).reshape(-1, 2))
         f = self.stiff_fraction(xy)
         soft = self.rng.normal(c.soft_mean, c.soft_std, n)
+        false = self.rng.random(n) < c.false_stiff_prob
+        soft = np.where(false, 0.5 * self.rng.random(n), soft)
         stiff = self.rng.normal(c.stiff_mean, c.stiff_std, n)
-        accepted = self.rng.random(n) >= c.reject_prob
-        rho = np.maximum((1.0 - f) * soft + f * stiff, 0.0)
+        reject = np.where(f > 0.5, c.stiff_reject_prob, c.reject_prob)
+        accepted = self.rng.random(n) >= reject
+        rho = np.clip((1.0 - f) * soft + f * stiff, 0.0, 1.0)  # eq. 9 scores lie in [0, 1]
         return accepted, np.where(accepted, rho, np.nan)
 
 

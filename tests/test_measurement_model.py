@@ -17,7 +17,7 @@ from tercap_drake.random_arena import random_scenario
 def test_rho_drawn_from_ground_truth():
     sc = scn.load_scenario("majority_mattress")
     plate, plank = sc.buried[0], sc.patches[0]
-    model = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.0), seed=3)
+    model = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0), seed=3)
     n = 400
     soft = np.tile([[2.4, 0.8]], (n, 1))
     on_plate = np.tile([plate.center], (n, 1))
@@ -25,13 +25,17 @@ def test_rho_drawn_from_ground_truth():
     edge = np.tile([[plank.center[0] - plank.size[0] / 2, plank.center[1]]], (n, 1))  # foot half on it
     rho = {k: model.measure(xy)[1] for k, xy in
            (("soft", soft), ("plate", on_plate), ("plank", on_plank), ("edge", edge))}
-    assert rho["soft"].mean() == pytest.approx(1.0, abs=0.03) and rho["soft"].std() == pytest.approx(0.12, rel=0.2)
+    # N(1, 0.15) clipped at 1 (eq. 9), 2% false stiff readings: as measured in the physics runs
+    assert rho["soft"].mean() == pytest.approx(0.93, abs=0.03) and (rho["soft"] <= 1.0).all()
+    assert 0.0 < np.mean(rho["soft"] < 0.5) < 0.06
     assert rho["plate"].mean() < 0.06 and rho["plank"].mean() < 0.06 and (rho["plate"] >= 0).all()
     assert 0.3 < rho["edge"].mean() < 0.7  # the foot disk straddles the plank's edge
     assert model.stiff_fraction([plank.center, [2.4, 0.8]]).tolist() == [1.0, 0.0]
     assert stiff_at(sc, [[-0.1, 1.0], [2.4, 0.8]]).tolist() == [True, False]  # floor outside
     acc, r = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.3), seed=1).measure(soft)
     assert 0.2 < 1 - acc.mean() < 0.4 and np.isnan(r[~acc]).all()
+    acc, _ = MeasurementModel(sc, MeasurementModelConfig(stiff_reject_prob=0.6), seed=1).measure(on_plate)
+    assert 0.5 < 1 - acc.mean() < 0.7
 
 
 def test_random_arenas_valid_and_reproducible():
