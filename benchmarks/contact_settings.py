@@ -15,7 +15,6 @@ import json
 import sys
 import time
 
-import numpy as np
 
 
 def plant_rtf(time_step: float, hint: float, approx: str, sim_seconds: float) -> float:

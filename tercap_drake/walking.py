@@ -238,10 +238,9 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
         log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
     bar = SimProgress(duration, f"walk {path_name}") if progress else None
     warmup = warmup_time(config.gait)
-    stop = None
-    if stop_after_footfalls and log is not None:
-        def stop():
-            return sum(r["time"] > warmup for r in log.rows) >= stop_after_footfalls
+    def enough_footfalls():
+        return sum(r["time"] > warmup for r in log.rows) >= stop_after_footfalls
+    stop = enough_footfalls if stop_after_footfalls and log is not None else None
     try:
         timing = run_until(sim, duration, recorder=recorder, progress=bar,
                            on_sample=(lambda s: log.poll()) if log else None, stop=stop)

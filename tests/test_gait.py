@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from tercap_drake import daisy as d

@@ -1,6 +1,5 @@
 """Every notebook runs top to bottom in its short mode (issue: notebooks)."""
 
-import os
 import pathlib
 
 import nbformat

@@ -1,0 +1,262 @@
+"""The planner's objective: the map's (weighted) covariance trace after fantasy footholds.
+
+Stage: planning (pure; thesis 7.3, eq. 12). ``LocalTrace`` computes the trace reduction from
+hypothetical footholds directly (posterior cross-covariance with the grid and a k x k solve,
+never a GP refit), exploiting the kernel's decay; ``naive_trace`` is the scikit-learn refit it is
+checked against. Split out of ``tercap_drake.planner``, which re-exports it.
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg import cho_solve
+from scipy.special import ndtr
+
+from tercap_drake.gp_map import GpMapConfig, cutoff_radius, make_kernel
+from tercap_drake.messages import StiffnessMap
+
+# ------------------------------------------------------------------------- the objective
+
+def _matern(r: np.ndarray, nu: float) -> np.ndarray:
+    """Unit-variance Matern of the scaled distance r = d / length_scale (in place-friendly)."""
+    if nu == 0.5:
+        return np.exp(-r)
+    if nu == 1.5:
+        a = r * math.sqrt(3.0)
+        return (1.0 + a) * np.exp(-a)
+    if nu == 2.5:
+        a = r * math.sqrt(5.0)
+        return (1.0 + a + a * a / 3.0) * np.exp(-a)
+    raise ValueError(f"LocalTrace supports Matern nu 0.5, 1.5, 2.5, got {nu}")
+
+
+def _kern(A: np.ndarray, B: np.ndarray, ls: float, nu: float) -> np.ndarray:
+    d2 = (A[:, None, 0] - B[None, :, 0]) ** 2 + (A[:, None, 1] - B[None, :, 1]) ** 2
+    return _matern(np.sqrt(d2) / ls, nu)
+
+
+def cell_weights(smap: StiffnessMap, cfg) -> np.ndarray | None:
+    """Per-cell weights of the objective: None (all 1) for "cmaes"; for "adaptive" the chance
+    that the cell's rho is below the threshold, floored so unexplored cells still count."""
+    if cfg.objective != "adaptive":
+        return None
+    std = np.maximum(np.asarray(smap.std, float), 1e-9)
+    return np.maximum(ndtr((cfg.adaptive_threshold - np.asarray(smap.mean, float)) / std),
+                      cfg.adaptive_floor)
+
+
+def combine_var(var: np.ndarray, v0, gp: GpMapConfig) -> np.ndarray:
+    """Combined latent variance of per-layer variances ``var`` (L, ...), as ``StiffnessGpMap``."""
+    if not gp.per_leg:
+        return var[0]
+    if gp.combine == "equal":
+        return var.mean(axis=0)
+    floor = 1e-12 * v0
+    prec = np.sum(1.0 / np.maximum(var, floor), axis=0) - (len(var) - 1) / v0
+    return 1.0 / np.maximum(prec, 1.0 / v0)
+
+
+def map_layers_var(smap: StiffnessMap, gp: GpMapConfig) -> np.ndarray:
+    """Per-layer latent variances (L, ny, nx) of a snapshot (one layer for a single GP)."""
+    std = np.asarray(smap.leg_std if gp.per_leg else smap.std, float)
+    var = std ** 2 - (gp.noise if gp.std_includes_noise else 0.0)
+    return np.maximum(var.reshape((-1,) + np.shape(smap.mean)), 0.0)
+
+
+class LocalTrace:
+    """Weighted trace of the combined map after fantasy footholds, exact up to the kernel
+    cut-offs ``cell_tol`` (cells farther than where the prior kernel falls below it) and
+    ``obs_tol`` (observations whose whitened kriging weight is below it). Built once per replan
+    from a snapshot whose ``model`` is the live GP map (valid for its first ``leg_n_obs``
+    observations per leg; ``model=None`` means no observations). Only observations within the
+    cut-off of ``box`` (x0, x1, y0, y1; default the whole map) are prepared: footholds must lie
+    in it. Cell arrays are the map grid padded by one window, where weights are zero."""
+
+    def __init__(self, smap: StiffnessMap, gp: GpMapConfig | None = None, box=None,
+                 weights=None, cell_tol: float = 1e-2, obs_tol: float = 3e-3):
+        model = smap.model
+        gp = gp or (model.cfg if model is not None else GpMapConfig())
+        self.gp, self.ls, self.nu, self.obs_tol = gp, float(gp.length_scale), float(gp.nu), obs_tol
+        self.sn2 = gp.noise + (model.fields[0].alpha if model is not None else 1e-10)
+        gx, gy = np.asarray(smap.x, float), np.asarray(smap.y, float)
+        self.res = res = float(gx[1] - gx[0])
+        self.rc = cutoff_radius(make_kernel(gp), cell_tol)
+        self.hw = hw = int(math.ceil((self.rc + res / math.sqrt(2)) / res))
+        self.x0, self.y0 = gx[0] - hw * res, gy[0] - hw * res  # padded grid origin
+        var = map_layers_var(smap, gp)
+        self.v0 = v0 = 1.0  # unit-variance Matern
+        w = np.ones(var.shape[1:]) if weights is None else np.asarray(weights, float)
+        vcomb = combine_var(var, v0, gp)
+        self.trace0 = float(np.sum(w * (vcomb + (gp.noise if gp.std_includes_noise else 0.0))))
+        pad = ((hw, hw), (hw, hw))
+        self.var = np.stack([np.pad(v, pad, constant_values=v0) for v in var])
+        self.w, self.vcomb = np.pad(w, pad), np.pad(vcomb, pad, constant_values=v0)
+        self.floor = 1e-12 * v0
+        self.inv = 1.0 / np.maximum(self.var, self.floor)
+        self.prec = np.sum(self.inv, 0) - (len(var) - 1) / v0
+        self.box = box if box is not None else (gx[0], gx[-1], gy[0], gy[-1])
+        obs = []
+        for i in range(len(var)):
+            n0 = smap.leg_n_obs[i] if model is not None else 0
+            X = np.array(model.fields[i].X[:n0]) if n0 else np.zeros((0, 2))
+            Kinv = cho_solve((np.array(model.fields[i].L[:n0, :n0]), True), np.eye(n0)) if n0 else np.zeros((0, 0))
+            obs.append((X, Kinv))
+        self._set_obs(obs)
+
+    def _set_obs(self, obs) -> None:
+        """Observations per layer, those near the box first, padded to a common count with far
+        dummies (zero rows of K^-1); k(x, cells) of the near ones on the padded grid."""
+        bx0, bx1, by0, by1 = self.box
+        L, lim = len(obs), 2 * self.rc + 2 * self.res
+        prepared = []
+        for X, Kinv in obs:
+            dx = np.maximum(0.0, np.maximum(bx0 - X[:, 0], X[:, 0] - bx1))
+            dy = np.maximum(0.0, np.maximum(by0 - X[:, 1], X[:, 1] - by1))
+            far = np.hypot(dx, dy) > lim
+            order = np.argsort(far, kind="stable")
+            prepared.append((X[order], Kinv[np.ix_(order, order)], int(np.sum(~far))))
+        self.n = n = max([len(o[0]) for o in prepared] + [1])
+        self.m = m = max([o[2] for o in prepared] + [1])
+        self.X = np.full((L, n, 2), 1e5) + 10.0 * np.arange(n)[None, :, None]
+        self.Kinv = np.zeros((L, n, n))
+        self.KXR = np.zeros((L, m) + self.var.shape[1:], np.float32)
+        self.n_near = [o[2] for o in prepared]
+        for i, (X, Kinv, nn) in enumerate(prepared):
+            self.X[i, :len(X)], self.Kinv[i, :len(X), :len(X)] = X, Kinv
+            if nn:
+                bw, r, c = self._windows(X[:nn])
+                w = bw.shape[1]
+                for j in range(nn):
+                    self.KXR[i, j, r[j]:r[j] + w, c[j]:c[j] + w] = bw[j]
+
+    def _windows(self, Z: np.ndarray):
+        """Kernel windows (F, w, w) float32 around points Z, and their origins (rows, cols)."""
+        hw, res, ls = self.hw, self.res, self.ls
+        w = 2 * hw + 1  # (a point off the map gets the nearest window on the padded grid)
+        r = np.clip(np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw, 0, self.var.shape[1] - w)
+        c = np.clip(np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw, 0, self.var.shape[2] - w)
+        off = np.arange(2 * hw + 1)
+        dy = ((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]).astype(np.float32) / np.float32(ls)
+        dx = ((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]).astype(np.float32) / np.float32(ls)
+        a = np.square(dy)[:, :, None] + np.square(dx)[:, None, :]
+        np.sqrt(a, out=a)
+        if self.nu != 1.5:
+            return _matern(a, self.nu), r, c
+        a *= np.float32(math.sqrt(3.0))
+        e = np.exp(-a)
+        a += 1.0
+        a *= e
+        return a, r, c
+
+    def __call__(self, xy, legs) -> float:
+        """Tr_w after adding footholds ``xy`` (F, 2) made by ``legs`` (F,)."""
+        return float(self.batch([(xy, legs)])[0])
+
+    def batch(self, cands) -> np.ndarray:
+        """Tr_w for each candidate ``(xy, legs)`` of a list (one CMA-ES generation at a time:
+        the dense algebra of all layers and candidates runs batched)."""
+        return np.array([self.trace0 + self._combine(p) for p in self._parts(cands)])
+
+    def _parts(self, cands) -> list:
+        """Per candidate, the variance reductions of its layers: [(layer, (row0, col0, dv))]."""
+        L, P = len(self.var), len(cands)
+        groups = []
+        for xy, lg in cands:
+            xy = np.asarray(xy, float).reshape(-1, 2)
+            lg = np.asarray(lg, int) if self.gp.per_leg else np.zeros(len(xy), int)
+            groups.append([xy[lg == i] for i in range(L)])
+        K = max([len(Z) for g in groups for Z in g] + [1])
+        Zp = np.full((L, P, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]
+        for c, g in enumerate(groups):
+            for i, Z in enumerate(g):
+                Zp[i, c, :len(Z)] = Z
+        ls, nu = self.ls, self.nu
+        A = _matern(np.sqrt((Zp[..., :, None, 0] - Zp[..., None, :, 0]) ** 2
+                            + (Zp[..., :, None, 1] - Zp[..., None, :, 1]) ** 2) / ls, nu)
+        Zf = Zp.reshape(L, P * K, 2)
+        Kzx = _matern(np.sqrt((Zf[:, :, None, 0] - self.X[:, None, :, 0]) ** 2
+                              + (Zf[:, :, None, 1] - self.X[:, None, :, 1]) ** 2) / ls, nu)
+        Bt = Kzx @ self.Kinv                                   # (L, P K, n) kriging weights
+        A -= np.einsum("lpkn,lpjn->lpkj", Bt.reshape(L, P, K, -1), Kzx.reshape(L, P, K, -1))
+        A[..., np.arange(K), np.arange(K)] += self.sn2
+        Li = np.linalg.inv(np.linalg.cholesky(A))              # (L, P, K, K)
+        M = np.concatenate([Li, -(Li @ Bt.reshape(L, P, K, -1)[..., :self.m])], axis=3).astype(np.float32)
+        keep = np.abs(M[..., K:]).max(axis=2) > self.obs_tol    # (L, P, m)
+        real = [(i, c) for c in range(P) for i in range(L) if len(groups[c][i])]
+        parts = [[] for _ in range(P)]
+        if not real:
+            return parts
+        Kw, R, Cc = self._windows(np.concatenate([groups[c][i] for i, c in real]))
+        w = Kw.shape[1]
+        ks = np.array([len(groups[c][i]) for i, c in real])
+        st = np.concatenate([[0], np.cumsum(ks)[:-1]])
+        bounds = np.column_stack([np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st),
+                                  np.maximum.reduceat(R, st) + w, np.maximum.reduceat(Cc, st) + w]).tolist()
+        near = [np.nonzero(keep[i, c, :self.n_near[i]])[0] for i, c in real]
+        for b, ((i, c), (r0, c0, r1, c1), p) in enumerate(zip(real, bounds, near)):
+            k, pos = int(ks[b]), int(st[b])
+            S = np.zeros((k, r1 - r0, c1 - c0), np.float32)
+            for j, (rr, cc) in enumerate(zip(R[pos:pos + k] - r0, Cc[pos:pos + k] - c0)):
+                S[j, rr:rr + w, cc:cc + w] = Kw[pos + j]
+            T = M[i, c, :k, :k] @ S.reshape(k, -1)
+            if len(p):
+                T += M[i, c][:k, K + p] @ self.KXR[i][p, r0:r1, c0:c1].reshape(len(p), -1)
+            parts[c].append((i, (r0, c0, np.einsum("ij,ij->j", T, T).reshape(r1 - r0, c1 - c0))))
+        return parts
+
+    def _combine(self, parts) -> float:
+        """Change of Tr_w from per-layer variance reductions (layer, (row0, col0, dv))."""
+        if not parts:
+            return 0.0
+        if not self.gp.per_leg or self.gp.combine == "equal":
+            dtr = 0.0
+            for i, (r0, c0, dv) in parts:
+                sl = (slice(r0, r0 + dv.shape[0]), slice(c0, c0 + dv.shape[1]))
+                old = self.var[(i,) + sl]
+                dtr += float(np.sum(self.w[sl] * (np.maximum(old - dv, 0.0) - old)))
+            return dtr / len(self.var)
+        R0, C0 = min(p[1][0] for p in parts), min(p[1][1] for p in parts)
+        R1 = max(p[1][0] + p[1][2].shape[0] for p in parts)
+        C1 = max(p[1][1] + p[1][2].shape[1] for p in parts)
+        prec = self.prec[R0:R1, C0:C1].copy()
+        for i, (r0, c0, dv) in parts:
+            h, wd = dv.shape
+            sl = (i, slice(r0, r0 + h), slice(c0, c0 + wd))
+            d = np.subtract(self.var[sl], dv)
+            np.maximum(d, self.floor, out=d)
+            np.reciprocal(d, out=d)
+            d -= self.inv[sl]
+            prec[r0 - R0:r0 - R0 + h, c0 - C0:c0 - C0 + wd] += d
+        np.maximum(prec, 1.0 / self.v0, out=prec)
+        np.reciprocal(prec, out=prec)
+        prec -= self.vcomb[R0:R1, C0:C1]
+        return float(np.vdot(self.w[R0:R1, C0:C1], prec))
+
+
+def naive_trace(smap: StiffnessMap, xy, legs, gp: GpMapConfig | None = None, weights=None) -> float:
+    """Reference for :class:`LocalTrace`: refit scikit-learn's GaussianProcessRegressor
+    (optimizer=None, the map's kernel + WhiteKernel) per leg with the fantasy footholds added,
+    predict the std over the grid, combine the legs like the map and sum (weighted) std^2."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from tercap_drake.gp_map import sklearn_kernel
+    model = smap.model
+    gp = gp or (model.cfg if model is not None else GpMapConfig())
+    G = np.stack(np.meshgrid(smap.x, smap.y), -1).reshape(-1, 2)
+    shape = np.shape(smap.mean)
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    legs = np.asarray(legs, int) if gp.per_leg else np.zeros(len(xy), int)
+    var = []
+    for i in range(gp.num_legs if gp.per_leg else 1):
+        n0 = smap.leg_n_obs[i] if model is not None else 0
+        X = np.vstack([np.asarray(model.fields[i].X[:n0]) if n0 else np.zeros((0, 2)), xy[legs == i]])
+        if len(X) == 0:
+            var.append(np.ones(shape))
+            continue
+        reg = GaussianProcessRegressor(sklearn_kernel(gp), optimizer=None).fit(X, np.zeros(len(X)))
+        std = reg.predict(G, return_std=True)[1]
+        var.append(np.maximum(std ** 2 - gp.noise, 0.0).reshape(shape))
+    v = combine_var(np.array(var), 1.0, gp)
+    w = np.ones(shape) if weights is None else np.asarray(weights, float)
+    return float(np.sum(w * (v + (gp.noise if gp.std_includes_noise else 0.0))))
+
+
