@@ -132,6 +132,8 @@ class PipelineDiagram:
         the caller: a fixed path source or a planner)."""
         gait = self.builder.AddNamedSystem("gait", TripodGaitController(config or self.config.gait))
         self.builder.Connect(self.X_MB_port, gait.GetInputPort("X_MB"))
+        if self.contact is not None:  # weight shifts wait for the landing feet (gait.lift_wait)
+            self.builder.Connect(self.contact.GetOutputPort("contact"), gait.GetInputPort("contact"))
         self.connect_desired_state(gait.GetOutputPort("desired_state"))
         self.gait = gait
         return gait

@@ -87,11 +87,13 @@ class FootfallLog:
             self._csv.close()
 
     # ------------------------------------------------------------------ judgement
-    def efsm_complete_fraction(self, after: float = 0.0) -> float:
-        """Of the true stances that began after ``after`` and ended (from the plant's contact
+    def efsm_complete_fraction(self, after: float = 0.0, min_stance: float = 0.5) -> float:
+        """Of the true footfalls that began after ``after`` and ended (from the plant's contact
         results), the fraction matched by a sequence that went LND -> WAS -> TKO (and then SWG:
-        the stance ended) with an observed touch-down."""
-        stances = [s for s in self.stances if s.t0 > after]
+        the stance ended) with an observed touch-down. A footfall is a contact lasting at least
+        ``min_stance`` (a third of the gait's half cycle); shorter contacts are a swinging foot
+        brushing the ground or a landing bounce, not footfalls."""
+        stances = [s for s in self.stances if s.t0 > after and s.t1 - s.t0 >= min_stance]
         if not stances:
             return float("nan")
         complete = [s for s in self.sequences if s.ended_by == "TKO" and s.touchdown_observed

@@ -67,6 +67,7 @@ class GaitConfig:
     position_tolerance: float = 0.02   # a node is reached within this distance [m]
     heading_tolerance: float = 0.03    # ... and this heading error [rad]
     start_delay: float = 0.5           # stand this long first so the body settles [s]
+    lift_wait: float = 0.8             # latest shift phase at which the stance tripod starts to rise
 
     @property
     def swing_points(self) -> int:
@@ -177,10 +178,12 @@ class TripodGait:
             dp[leg, 2] += cfg.clearance * dh
         return p, dp
 
-    def shift_feet(self, plan: HalfCycle, u: float) -> tuple[np.ndarray, np.ndarray]:
+    def shift_feet(self, plan: HalfCycle, u: float, u_lift: float | None = None,
+                   lift_rate: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Foot positions in B and rates d/du during the weight shift, u in [0, 1]: the landed
         tripod sinks to the stance height, the other rises by lift_height (unless the plan only
-        settles the raised tripod back down)."""
+        settles the raised tripod back down). ``u_lift`` (default ``u``) is the rise's own
+        progress, which may start later (see TripodGaitController), ``lift_rate`` du_lift/du."""
         if plan.skip_swing:
             p = plan.p_start.copy()
         else:
@@ -194,13 +197,16 @@ class TripodGait:
             dp[leg, 2] = drop * df
         if plan.handover:
             rise = self.config.lift_height
+            g, dg = smoothstep(u if u_lift is None else u_lift)
+            dg *= lift_rate if u_lift is not None else 1.0
             for leg in d.TRIPODS[1 - plan.swing_tripod]:
-                p[leg, 2] += rise * f
-                dp[leg, 2] = rise * df
+                p[leg, 2] += rise * g
+                dp[leg, 2] = rise * dg
         return p, dp
 
-    def targets(self, plan: HalfCycle, tau: float) -> tuple[np.ndarray, np.ndarray]:
-        """Foot positions in B and velocities [m/s] at time ``tau`` into the half cycle."""
+    def targets(self, plan: HalfCycle, tau: float, lift_from: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Foot positions in B and velocities [m/s] at time ``tau`` into the half cycle; the
+        stance tripod's rise in the weight shift starts at shift phase ``lift_from``."""
         cfg = self.config
         t_swing = cfg.swing_points * cfg.dt
         t_shift = cfg.double_support
@@ -209,12 +215,17 @@ class TripodGait:
             return p, dp / t_swing
         if t_shift <= 0.0:
             return (plan.p_start.copy() if plan.skip_swing else self.feet(plan, 1.0)[0]), np.zeros((6, 3))
-        p, dp = self.shift_feet(plan, (tau - t_swing) / t_shift)
+        u = (tau - t_swing) / t_shift
+        if lift_from > 0.0:
+            rate = 1.0 / max(1.0 - lift_from, 1e-6)
+            p, dp = self.shift_feet(plan, u, min(max((u - lift_from) * rate, 0.0), 1.0), rate)
+        else:
+            p, dp = self.shift_feet(plan, u)
         return p, dp / t_shift
 
     def end_of(self, plan: HalfCycle) -> np.ndarray:
         cfg = self.config
-        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support)[0]
+        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support + 1e-9)[0]
 
     def settle(self, swing_tripod: int, p_now: np.ndarray) -> HalfCycle:
         """A half cycle without a swing that brings the raised tripod back down to stance."""
@@ -306,6 +317,7 @@ class _GaitState:
     last_path_id: int = -1
     settle_cycles: int = 0           # neutralising half cycles still owed after stopping
     raised: bool = False             # a tripod hovers shift_height up after its handover
+    lift_from: float = -1.0          # shift phase at which the stance tripod began to rise (-1: not yet)
     half_cycles: int = 0
 
     def __deepcopy__(self, memo):
@@ -328,6 +340,10 @@ class TripodGaitController(LeafSystem):
         self.core = TripodGait(self.config)
         self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(Path(())))
         self._X = self.DeclareAbstractInputPort("X_MB", AbstractValue.Make(RigidTransform()))
+        # Optional: the contact estimate. When connected, the stance tripod keeps its load in the
+        # weight shift until every foot of the landing tripod is down (or lift_wait has passed),
+        # so there is always a moment with six feet down (the EFSM's WAS -> TKO, Table 4).
+        self._contact = self.DeclareVectorInputPort("contact", 6)
         q0 = self.core.q_neutral
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(d.NUM_JOINTS), np.zeros(6), [0.0, -1.0], [-1.0, 0.0, 1.0], [0.0]]))
         standing = HalfCycle(1, np.zeros(3), 0.0, self.core.neutral, self.core.neutral)
@@ -368,6 +384,7 @@ class TripodGaitController(LeafSystem):
             gs.swing_tripod = 1 - gs.swing_tripod
             gs.half_cycle = self.core.plan(gs.swing_tripod, p_now, step, turn)
             gs.tick = 0
+            gs.lift_from = -1.0
             gs.raised = cfg.shift_height > 0
         elif gs.raised:
             # The tripod that took over the load last is stance; the other one still hovers
@@ -402,7 +419,15 @@ class TripodGaitController(LeafSystem):
             xd[42:44] = [0.0, -1.0]
         else:
             tau = gs.tick * cfg.dt
-            p, dp = self.core.targets(plan, tau)
+            t_swing = cfg.swing_points * cfg.dt
+            if (gs.lift_from < 0 and tau >= t_swing and plan.handover and self._contact.HasValue(context)
+                    and cfg.double_support > 0):
+                u = (tau - t_swing) / cfg.double_support
+                landed = all(self._contact.Eval(context)[leg] > 0.5 for leg in d.TRIPODS[plan.swing_tripod])
+                if landed or u >= cfg.lift_wait:
+                    gs.lift_from = min(u, cfg.lift_wait)
+            lift_from = gs.lift_from if gs.lift_from >= 0 else (1.0 if self._contact.HasValue(context) and tau >= t_swing else 0.0)
+            p, dp = self.core.targets(plan, tau, lift_from if self._contact.HasValue(context) else 0.0)
             q, v = self.core.joints(p, dp)
             xd[:36] = np.concatenate([q, v])
             phase = np.zeros(6)
