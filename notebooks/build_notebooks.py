@@ -277,12 +277,14 @@ show(fig, "03_stiffness_scale")""",
     """from tercap_drake.plots import footfall_map
 from tercap_drake.records import read_csv
 mixed = scn.load_scenario("mixed_terrain")
+run_dir = RUNS / "mixed_terrain_lawnmower"   # shared with notebook 04 (delete it to rerun)
 if SHORT:
     rows = read_csv(DATA / "mixed_terrain_footfalls.csv")
 else:
-    res = run_walk(mixed, RunConfig().validate(), paths.make_path("lawnmower", mixed, spacing=0.5),
-                   path_name="lawnmower", out_dir=RUNS / "mixed_lawnmower", progress=False)
-    rows = read_csv(RUNS / "mixed_lawnmower" / "footfalls.csv")
+    if not (run_dir / "metrics.json").is_file():
+        run_walk(mixed, RunConfig().validate(), paths.make_path("lawnmower", mixed, spacing=0.5),
+                 path_name="lawnmower", out_dir=run_dir, progress=False)
+    rows = read_csv(run_dir / "footfalls.csv")
 def num(r, k):
     return float(r[k]) if r[k] not in ("", None) else float("nan")
 rows = [{**r, "x": num(r, "x"), "y": num(r, "y"), "rho": num(r, "rho"), "accepted": r["accepted"] == "1"} for r in rows]
@@ -332,10 +334,12 @@ from tercap_drake.walking import run_walk
 def footfalls(name):
     if SHORT:
         return read_csv(DATA / f"{name}_footfalls.csv")
-    sc = scn.load_scenario(name)
-    run_walk(sc, RunConfig().validate(), paths.make_path("lawnmower", sc, spacing=0.5), path_name="lawnmower",
-             out_dir=RUNS / f"{name}_lawnmower", progress=False)
-    return read_csv(RUNS / f"{name}_lawnmower" / "footfalls.csv")
+    run_dir = RUNS / f"{name}_lawnmower"   # notebook 03 may have walked it already (delete to rerun)
+    if not (run_dir / "metrics.json").is_file():
+        sc = scn.load_scenario(name)
+        run_walk(sc, RunConfig().validate(), paths.make_path("lawnmower", sc, spacing=0.5), path_name="lawnmower",
+                 out_dir=run_dir, progress=False)
+    return read_csv(run_dir / "footfalls.csv")
 
 def build_map(sc, rows, cfg=GpMapConfig()):
     gmap = StiffnessGpMap(cfg, scn.map_grid(sc))
@@ -372,14 +376,17 @@ shutil.copy(FIG_DIR / "04_majority_mattress.png", FIG_DIR / "04_gp_map.png")""",
 from tercap_drake.gp_map import sklearn_kernel
 sc, rows, smap, truth, score = maps["majority_mattress"]
 cfg = GpMapConfig()
-leg = 0
-acc = [r for r in rows if r["accepted"] == "1" and int(r["leg"]) == leg]
-X = np.array([[float(r["x"]), float(r["y"])] for r in acc]); y = np.array([float(r["rho"]) for r in acc])
-gpr = GaussianProcessRegressor(sklearn_kernel(cfg), optimizer=None).fit(X, y - cfg.prior_mean)
+gmap, _ = build_map(sc, rows)
 grid = scn.map_grid(sc).points()
-mu = gpr.predict(grid).reshape(smap.leg_mean[leg].shape) + cfg.prior_mean
-print(f"leg {leg}: {len(acc)} footfalls, largest |mean difference| to scikit-learn: "
-      f"{np.max(np.abs(mu - np.asarray(smap.leg_mean[leg]))):.2e}")""",
+for leg in range(6):
+    acc = [r for r in rows if r["accepted"] == "1" and r["rho"] != "" and int(r["leg"]) == leg]
+    X = np.array([[float(r["x"]), float(r["y"])] for r in acc]); y = np.array([float(r["rho"]) for r in acc])
+    gpr = GaussianProcessRegressor(sklearn_kernel(cfg), optimizer=None).fit(X, y - cfg.prior_mean)
+    mu, sd = gpr.predict(grid, return_std=True)
+    field = gmap.fields[leg]  # the leg's GP before the per-leg layer is clipped to [0, 1]
+    print(f"leg {leg}: {len(acc)} footfalls; largest difference to scikit-learn: mean "
+          f"{np.max(np.abs(field.mean_grid().ravel() - mu - cfg.prior_mean)):.1e}, std "
+          f"{np.max(np.abs(field.std_grid(include_noise=True).ravel() - sd)):.1e}")""",
     """md:**Conclusion.** The GP map reproduces the layout of both arenas inside the walked area:
 planks and the hidden plates appear as low-score (stiff) regions, mattress as 1, with the
 uncertainty low along the walked lanes and back at the prior away from them — the thesis'
