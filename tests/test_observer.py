@@ -79,3 +79,16 @@ def test_singular_leg_reads_nan_not_a_crash():
     q[3:6] = 0.0  # leg 1 stretched straight out: its Jacobian is singular
     F = observe(q, np.zeros(18), np.ones(18), RigidTransform())[3]
     assert np.all(np.isnan(F[1])) and np.all(np.isfinite(np.delete(F, 1, axis=0)))
+
+
+def test_point_contact_variant_stands_and_matches_contact_results(tmp_path):
+    cfg = tmp_path / "point.yaml"
+    cfg.write_text("sim:\n  contact: {model: point}\n")
+    out = tmp_path / "point"
+    assert tercap(["stand", "--scenario", "mattress", "--config", str(cfg), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["contact_model"] == "point"
+    for c in m["cases"]:
+        obs, con = np.array(c["grf_observer_z"]), np.array(c["grf_contact_z"])
+        assert abs(c["sum_observer_z"] - m["weight_n"]) <= 0.03 * m["weight_n"]
+        assert np.all(np.abs(obs - con) <= np.maximum(0.03 * np.abs(con), 1.0))
