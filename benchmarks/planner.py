@@ -30,14 +30,16 @@ import numpy as np
 def build(seed: int = 0):
     from tercap_drake import scenario as scn
     from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-    from tercap_drake.measurement_model import MeasurementModel
+    from tercap_drake.measurement_model import MeasurementModel, MeasurementModelConfig
     from tercap_drake.messages import Path
     from tercap_drake.planner import KinematicGait, PlannerConfig, WalkState, lawnmower_lanes
     sc = scn.load_scenario("majority_mattress")
     cfg = PlannerConfig()
     nodes = lawnmower_lanes(sc.arena.size, (0.6, 0.6, 0.0), cfg.coverage_spacing, cfg.body_margin, False)
     fh, _ = KinematicGait(exact=True).walk(Path.from_array(nodes), WalkState((0.6, 0.6, 0.0)))
-    accepted, rho = MeasurementModel(sc, seed=seed).measure(fh.xy)
+    # Keep every foothold: the benchmark needs 500 observations from one lawnmower pass.
+    keep_all = MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0)
+    accepted, rho = MeasurementModel(sc, keep_all, seed=seed).measure(fh.xy)
     gmap = StiffnessGpMap(GpMapConfig(), scn.map_grid(sc))
     used = i = 0
     while used < 500:
