@@ -130,7 +130,7 @@ class FootholdMeasurement(Message):
     rigid: bool
     accepted: bool
     reject_reason: str = ""
-    fit: str = ""   # "linear" (regression, 5.4.3), "rigid" (Check 3), "buried_rigid"; "" if rejected
+    fit: str = ""   # "linear" (5.4.3), "stiff" (poor fit, K >= 3 t_k), "rigid" (Check 3), "buried_rigid"; "" if rejected
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,6 +32,8 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    the foot sank into a soft layer and then
    stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
+   likewise a fit that fails the gates but is at least ``stiff_ratio`` (3) times as stiff as the
+   leg's reference is kept (``fit = "stiff"``): its rho is small whatever the fit's error;
 4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
    stiffness scale (Table 5 means by default).
 
@@ -95,6 +97,7 @@ class StiffnessExtractorConfig:
     peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
     buried_fraction: float = 0.65  # "loaded": force above this fraction of the ramp's peak
+    stiff_ratio: float = 3.0    # a fit failing the gates is kept if K >= this x t_k (0: never)
     max_rse: float = 35.0
     max_mse: float = 85.0
     outbox_length: int = OUTBOX_LENGTH
@@ -275,11 +278,15 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         return _measurement(sequence, id, reason="non_finite_stiffness", **stats)
     if K <= 0.0:
         return _measurement(sequence, id, reason="negative_stiffness", **stats)
-    if rse > c.max_rse:
-        return _measurement(sequence, id, reason="rse", **stats)
-    if mse > c.max_mse:
-        return _measurement(sequence, id, reason="mse", **stats)
-    return _measurement(sequence, id, rho=min(float(t_k[sequence.leg]) / K, 1.0), **stats)
+    gate = "rse" if rse > c.max_rse else "mse" if mse > c.max_mse else ""
+    rho = min(float(t_k[sequence.leg]) / K, 1.0)
+    if gate and c.stiff_ratio > 0 and K >= c.stiff_ratio * float(t_k[sequence.leg]):
+        # Far stiffer than the reference: the fit is poor (a kinked ramp: soft layer, then
+        # something hard), but no fit error turns K >= 3 t_k into "as soft as the mattress".
+        return _measurement(sequence, id, rho=rho, fit="stiff", **stats)
+    if gate:
+        return _measurement(sequence, id, reason=gate, **stats)
+    return _measurement(sequence, id, rho=rho, **stats)
 
 
 def loaded_extension(dz, fz, fraction: float = 0.5) -> float:

@@ -241,3 +241,15 @@ def test_a_plate_under_the_soft_layer_is_rigid_not_a_bad_fit():
     assert m.accepted and m.rigid and m.rho == 0.0 and m.fit == "buried_rigid"
     off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, buried_check=False))
     assert not off.accepted and off.reject_reason in ("rse", "mse")  # what the thesis' gates do
+
+
+def test_a_poor_fit_far_stiffer_than_the_reference_is_kept_as_stiff():
+    cfg = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9)
+    seq = spring_sequence(12000.0, noise=25.0, leg=0, seed=4)  # noisy: fails the MSE gate
+    m = extract(seq, cfg)
+    assert m.accepted and m.fit == "stiff" and m.mse > cfg.max_mse
+    assert m.rho == pytest.approx(THESIS_T_K[0] / m.K) and m.rho < 0.5
+    soft = extract(spring_sequence(3000.0, noise=25.0, leg=0, seed=4), cfg)  # same noise, soft
+    assert not soft.accepted and soft.reject_reason in ("rse", "mse")
+    off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9, stiff_ratio=0.0))
+    assert not off.accepted
