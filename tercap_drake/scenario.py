@@ -212,9 +212,9 @@ class TerrainBox:
     buried_id: int = -1   # >= 0 for buried objects
 
 
-def surface_boxes(sc: Scenario) -> list[TerrainBox]:
-    """Non-overlapping boxes that tile the arena (patches resolved, later entries win), merged
-    into as few boxes as the layout allows, plus the floor border around the arena."""
+def surface_tiling(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arena cut along every patch edge: cell edges ``xs`` (nx+1), ``ys`` (ny+1) and each
+    cell's material ``mats`` (ny, nx); patches resolved, later entries win."""
     W, H = sc.arena.size
     xs = {0.0, W}
     ys = {0.0, H}
@@ -230,20 +230,29 @@ def surface_boxes(sc: Scenario) -> list[TerrainBox]:
         inx = np.abs(cx - p.center[0]) < p.size[0] / 2
         iny = np.abs(cy - p.center[1]) < p.size[1] / 2
         mats[np.ix_(iny, inx)] = p.material
+    return xs, ys, mats
+
+
+def surface_boxes(sc: Scenario) -> list[TerrainBox]:
+    """Non-overlapping boxes that tile the arena (patches resolved, later entries win), merged
+    into as few boxes as the layout allows, plus the floor border around the arena."""
+    W, H = sc.arena.size
+    xs, ys, mats = surface_tiling(sc)
     # Greedy rectangle merge: grow along x, then along y while whole rows match.
     used = np.zeros(mats.shape, bool)
     boxes = []
     t = sc.layer_thickness
-    for j in range(len(cy)):
-        for i in range(len(cx)):
+    nx, ny = len(xs) - 1, len(ys) - 1
+    for j in range(ny):
+        for i in range(nx):
             if used[j, i]:
                 continue
             m = mats[j, i]
             i1 = i
-            while i1 + 1 < len(cx) and not used[j, i1 + 1] and mats[j, i1 + 1] == m:
+            while i1 + 1 < nx and not used[j, i1 + 1] and mats[j, i1 + 1] == m:
                 i1 += 1
             j1 = j
-            while j1 + 1 < len(cy) and all(not used[j1 + 1, k] and mats[j1 + 1, k] == m for k in range(i, i1 + 1)):
+            while j1 + 1 < ny and all(not used[j1 + 1, k] and mats[j1 + 1, k] == m for k in range(i, i1 + 1)):
                 j1 += 1
             used[j:j1 + 1, i:i1 + 1] = True
             boxes.append(TerrainBox(m, xs[i], xs[i1 + 1], ys[j], ys[j1 + 1], 0.0, t))

@@ -44,11 +44,14 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
                  approximation: str = _SIM.discrete_contact_approximation,
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
                  buried_depth: float | None = None, layer_thickness: float = scn.Scenario.layer_thickness,
-                 materials: dict | None = None) -> SinkageResult:
+                 materials: dict | None = None, patches=None, foot_xy=(0.5, 0.5),
+                 seamless: bool = True) -> SinkageResult:
     """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material`` (contact
     settings default to the simulation's, SimConfig).
 
     With ``buried_depth`` a plate lies under the patch with its top that far below the surface.
+    ``patches`` (scenario patches) and ``foot_xy`` place the foot on a layout, e.g. on the edge
+    between two patches.
     """
     sc = scn.Scenario(name="rig", arena=scn.Arena(size=[1.0, 1.0], margin=0.0), layer_thickness=layer_thickness,
                       default_material=material, floor_margin=0.0, start=scn.Start(xy=[0.5, 0.5]))
@@ -56,11 +59,13 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
         sc.buried = [scn.Buried(material="plate", center=[0.5, 0.5], size=[0.4, 0.4], depth=buried_depth)]
     if materials:
         sc.materials = materials
+    if patches:
+        sc.patches = list(patches)
     builder = DiagramBuilder()
     cfg = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation=approximation,
                                contact_model="hydroelastic_with_fallback" if contact_model == "hydroelastic" else "point")
     plant, scene_graph = AddMultibodyPlant(cfg, builder)
-    contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint)
+    contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint, seamless=seamless)
     sap = approximation == "sap"
     terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
     mass = load_n / d.GRAVITY
@@ -71,7 +76,7 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
             plant.RegisterCollisionGeometry(body, RigidTransform([0, 0, 0.5 * daisy_model.SHANK_LENGTH]),
                                             Cylinder(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH),
                                             "shank", props)]
-    rig = plant.AddFrame(FixedOffsetFrame("rig", plant.world_frame(), RigidTransform([0.5, 0.5, 0.0])))
+    rig = plant.AddFrame(FixedOffsetFrame("rig", plant.world_frame(), RigidTransform([foot_xy[0], foot_xy[1], 0.0])))
     plant.AddJoint(PrismaticJoint("slide", rig, body.body_frame(), [0, 0, 1]))
     terrain.set_foot_contact(plant, scene_graph, gids, contact, sap=sap)
     plant.Finalize()

@@ -3,9 +3,15 @@
 Stage: simulated world (Drake MultibodyPlant / SceneGraph only; no pipeline logic). Builds on
 ``tercap_drake.scenario`` for the layout and on ``models/materials.yaml`` for the materials.
 
-* Hydroelastic mode: every terrain box is compliant with its material's modulus; the feet are
+* Hydroelastic mode: the soft layer is compliant with each material's modulus; the feet are
   rigid hydroelastic spheres whose ``resolution_hint`` sets accuracy and cost. The chassis has no
   hydroelastic representation, so a fallen chassis meets the ground through point contact.
+  Each material's whole region is one tetrahedral volume (``seamless``, the default), because
+  a pressure field falls to zero on every face of its geometry: tiling one mattress with several
+  boxes would put soft cracks along every patch line (measured: a foot on such a seam sinks
+  55-71 mm instead of 40 mm). Only the true edges between different materials remain. The
+  field is the same as a box's inside the region (linear from zero at the surface to the
+  modulus at mid-thickness) and falls to zero over ``edge_width`` at a material edge.
 * Point mode: every contact is a point contact with the material's ``point_stiffness``: a fast,
   linear-spring variant of the same terrain.
 """
@@ -18,9 +24,12 @@ from pydrake.geometry import (
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
+    InMemoryMesh,
+    Mesh,
     ProximityProperties,
     RoleAssign,
 )
+from pydrake.common import MemoryFile
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 
@@ -35,6 +44,7 @@ class ContactConfig:
     model: str = "hydroelastic"          # "hydroelastic" | "point"
     foot_resolution_hint: float = 0.005   # [m] tessellation of the rigid sphere feet
     foot_point_stiffness: float = 1.0e6   # feet's own share in point contact (combined in series)
+    seamless: bool = True                 # one volume per material (False: one box per tile)
 
 
 def _proximity(material: scn.Material, config: ContactConfig, sap: bool) -> ProximityProperties:
@@ -51,10 +61,176 @@ def _proximity(material: scn.Material, config: ContactConfig, sap: bool) -> Prox
     return props
 
 
+# Vertex lines are added this far either side of every tile edge, so the field falls off over
+# the first offset (about what a box's field does for a foot sunk that deep) and not over a
+# whole coarse cell; elsewhere lines are at most _MAX_SPACING apart (the field does not vary
+# horizontally inside a region, so coarse cells cost nothing in accuracy).
+_EDGE_OFFSETS = (0.02, 0.05, 0.1)
+_MAX_SPACING = 0.3
+_STIFF_RATIO = 10.0
+# Kuhn's split of a cube into six tetrahedra along its 000-111 diagonal: conforming between
+# neighbouring cells of a rectilinear lattice because every cell is split the same way.
+_KUHN = [(0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)]
+
+
+def _lattice_lines(edges: np.ndarray, refine=None) -> np.ndarray:
+    """Vertex lines along one axis: every tile edge, the offsets around the edges in ``refine``
+    (default all; where the region actually ends), and fill so no gap exceeds _MAX_SPACING."""
+    edges = np.asarray(edges, float)
+    lo, hi = float(edges[0]), float(edges[-1])
+    lines = set(float(e) for e in edges)
+    for e in (edges if refine is None else refine):
+        lines |= {e + o for o in _EDGE_OFFSETS} | {e - o for o in _EDGE_OFFSETS}
+    v = np.array(sorted(x for x in lines if lo - 1e-12 <= x <= hi + 1e-12))
+    # Merge lines closer than 5 mm (keeping the tile edges), then fill long gaps.
+    keep = [v[0]]
+    for x in v[1:]:
+        if x - keep[-1] < 0.005:
+            if np.min(np.abs(edges - x)) < 1e-9:
+                keep[-1] = x
+            continue
+        keep.append(x)
+    out = [keep[0]]
+    for x in keep[1:]:
+        n = int(np.ceil((x - out[-1]) / _MAX_SPACING - 1e-9))
+        out += list(np.linspace(out[-1], x, n + 1)[1:])
+    return np.array(out)
+
+
+def _region_edges(xs, ys, member) -> tuple[list, list]:
+    """Tile edges (x lines, y lines) across which membership of the region changes, plus the
+    outer edges where the region touches the tiling's border."""
+    m = np.pad(member, 1, constant_values=False)
+    ex = [xs[i] for i in range(len(xs)) if np.any(m[1:-1, i] != m[1:-1, i + 1])]
+    ey = [ys[j] for j in range(len(ys)) if np.any(m[j, 1:-1] != m[j + 1, 1:-1])]
+    return ex, ey
+
+
+def layer_volume_mesh(xs, ys, mats, material: str, thickness: float, z_top: float = 0.0,
+                      extend_under=(), overlap: float = 0.0, blend_with=(), blend: float = 0.0):
+    """Tetrahedral mesh (points (N, 3), tets (M, 4), positive volume) of the cells of a tiling
+    (``xs``, ``ys``, ``mats`` as :func:`scenario.surface_tiling`) made of ``material``, as one
+    layer of ``thickness`` below ``z_top``; three vertex levels put the field's peak at
+    mid-thickness as in a box.
+
+    ``extend_under`` (materials) and ``overlap`` [m]: the region also reaches that far into
+    neighbouring tiles of those materials, so its own field is not zero right at the edge;
+    ``blend_with`` and ``blend`` [m] likewise for a (shorter) overlap with similar materials."""
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    member = np.isin(mats, [material])
+    ex, ey = _region_edges(xs, ys, member)
+    # The extended region's edges lie up to the overlap beyond the tile edges; those offsets
+    # are lattice lines already (_EDGE_OFFSETS).
+    X, Y = _lattice_lines(xs, ex), _lattice_lines(ys, ey)
+    Z = np.array([z_top - thickness, z_top - 0.5 * thickness, z_top])
+    cx, cy = 0.5 * (X[:-1] + X[1:]), 0.5 * (Y[:-1] + Y[1:])
+    ti = np.clip(np.searchsorted(xs, cx) - 1, 0, len(xs) - 2)
+    tj = np.clip(np.searchsorted(ys, cy) - 1, 0, len(ys) - 2)
+    tile_mat = mats[np.ix_(tj, ti)]
+    inside = tile_mat == material  # (len(cy), len(cx))
+    if (overlap > 0 and extend_under) or (blend > 0 and blend_with):
+        near = np.full(inside.shape, np.inf)
+        PX, PY = np.meshgrid(cx, cy)
+        for r, c in zip(*np.nonzero(mats == material)):
+            dx = np.maximum(np.maximum(xs[c] - PX, PX - xs[c + 1]), 0.0)
+            dy = np.maximum(np.maximum(ys[r] - PY, PY - ys[r + 1]), 0.0)
+            near = np.minimum(near, np.maximum(dx, dy))  # square corners: a rectangle stays one
+        inside |= np.isin(tile_mat, list(extend_under)) & (near <= overlap)
+        inside |= np.isin(tile_mat, list(blend_with)) & (near <= blend)
+    nx, ny = len(X), len(Y)
+
+    def vid(i, j, k):
+        return (k * ny + j) * nx + i
+
+    tets = []
+    for j, i in zip(*np.nonzero(inside)):
+        for k in range(len(Z) - 1):
+            for perm in _KUHN:
+                corner = [0, 0, 0]
+                path = [vid(i, j, k)]
+                for axis in perm:
+                    corner[axis] = 1
+                    path.append(vid(i + corner[0], j + corner[1], k + corner[2]))
+                tets.append(path)
+    tets = np.array(tets, dtype=np.int64).reshape(-1, 4)
+    used, tets = np.unique(tets, return_inverse=True)
+    tets = tets.reshape(-1, 4)
+    k, rem = np.divmod(used, nx * ny)
+    j, i = np.divmod(rem, nx)
+    points = np.column_stack([X[i], Y[j], Z[k]])
+    a, b, c, dd = (points[tets[:, n]] for n in range(4))
+    neg = np.einsum("ij,ij->i", np.cross(b - a, c - a), dd - a) < 0
+    tets[neg, 1], tets[neg, 2] = tets[neg, 2].copy(), tets[neg, 1].copy()
+    return points, tets
+
+
+def _volume(points, tets) -> float:
+    a, b, c, d = (points[tets[:, k]] for k in range(4))
+    return float(np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a).sum() / 6.0)
+
+
+def vtk_text(points, tets, title: str = "tercap terrain") -> str:
+    """Legacy ASCII VTK unstructured grid of tetrahedra (what Drake reads for compliant meshes)."""
+    lines = ["# vtk DataFile Version 3.0", title, "ASCII", "DATASET UNSTRUCTURED_GRID",
+             f"POINTS {len(points)} double"]
+    lines += [f"{p[0]:.9g} {p[1]:.9g} {p[2]:.9g}" for p in points]
+    lines.append(f"CELLS {len(tets)} {5 * len(tets)}")
+    lines += [f"4 {t[0]} {t[1]} {t[2]} {t[3]}" for t in tets]
+    lines.append(f"CELL_TYPES {len(tets)}")
+    lines += ["10"] * len(tets)
+    return "\n".join(lines) + "\n"
+
+
+def _padded_tiling(scenario: scn.Scenario):
+    """The surface tiling with the floor margin around the arena as extra cells."""
+    xs, ys, mats = scn.surface_tiling(scenario)
+    w = scenario.floor_margin
+    if w <= 0:
+        return xs, ys, mats
+    W, H = scenario.arena.size
+    xs = np.concatenate([[-w], xs, [W + w]])
+    ys = np.concatenate([[-w], ys, [H + w]])
+    padded = np.full((len(ys) - 1, len(xs) - 1), "floor", dtype=object)
+    padded[1:-1, 1:-1] = mats
+    return xs, ys, padded
+
+
+def _add_soft_region(plant, world, xs, ys, mats, names, name, table, config, sap, t):
+    """Register all tiles of the soft material ``name`` as one compliant geometry: Drake's box
+    when the (extended) region is one rectangle, else a lattice volume mesh."""
+    # The region runs on under every much stiffer tile (a mattress under the planks lying on
+    # it, as in the thesis' arenas): otherwise its field would fall to zero at a plank's edge
+    # and open a soft groove there. The stiff side dominates where both are (< 1/_STIFF_RATIO
+    # error), and a soft default under rigid patches stays one rectangle: Drake's box.
+    E = table[name].hydroelastic_modulus
+    stiffer = [m for m in names if table[m].hydroelastic_modulus >= _STIFF_RATIO * E]
+    # Two similar soft materials meet in a short overlap where both fields add; it closes the
+    # gap their zero-pressure faces would leave. Measured on the rig: 2 cm for box fields and
+    # 5 cm for the lattice (whose field falls off more gently at a face) go smoothly from one
+    # material's sinkage to the other's.
+    similar = [m for m in names if m != name and E / _STIFF_RATIO < table[m].hydroelastic_modulus
+               < _STIFF_RATIO * E]
+    for blend in (_EDGE_OFFSETS[0], _EDGE_OFFSETS[1]):
+        points, tets = layer_volume_mesh(xs, ys, mats, name, t, extend_under=stiffer,
+                                         overlap=np.inf, blend_with=similar, blend=blend)
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        rectangle = bool(np.isclose(_volume(points, tets), np.prod(hi - lo), rtol=1e-9))
+        if rectangle:
+            # Drake's own box: its coarse medial-axis mesh is cheaper in contact than the
+            # lattice (standing: RTF 0.33 against 0.22).
+            shape, X = Box(*(hi - lo)), RigidTransform(0.5 * (lo + hi))
+            break
+    else:
+        shape = Mesh(InMemoryMesh(mesh_file=MemoryFile(vtk_text(points, tets), ".vtk", f"terrain_{name}.vtk")))
+        X = RigidTransform()
+    gid = plant.RegisterCollisionGeometry(world, X, shape, f"terrain_{name}", _proximity(table[name], config, sap))
+    return gid, scn.TerrainBox(name, lo[0], hi[0], lo[1], hi[1], 0.0, t)
+
+
 @dataclasses.dataclass
 class TerrainGeometry:
-    """What the terrain added: geometry ids with their box description (for ground truth and
-    contact attribution) and the material table used."""
+    """What the terrain added: geometry ids with the box they stand for (a seamless material
+    volume maps to the bounding box of its region) and the material table used."""
     boxes: dict          # GeometryId -> scn.TerrainBox
     materials: dict      # name -> scn.Material
 
@@ -67,14 +243,27 @@ def add_terrain(plant, scenario: scn.Scenario, config: ContactConfig, *, sap: bo
     table = scn.resolve_materials(scenario)
     world = plant.world_body()
     out = {}
-    boxes = scn.surface_boxes(scenario) + scn.buried_boxes(scenario)
+    surface = scn.surface_boxes(scenario)
+    boxes = surface + scn.buried_boxes(scenario)
+    seamless = config.seamless and config.model == "hydroelastic"
+    soft = set()
+    if seamless:
+        xs, ys, mats = _padded_tiling(scenario)
+        names = sorted(set(mats.ravel()))
+        # Rigid materials keep one box per tile: a crack in a plank is as hard as the plank
+        # (< 2 mm sinkage), and a box's edge stays hard right up to the edge.
+        soft = {m for m in names if not table[m].rigid}
+        for name in sorted(soft):
+            gid, region = _add_soft_region(plant, world, xs, ys, mats, names, name, table, config, sap,
+                                           scenario.layer_thickness)
+            out[gid] = region
     for k, b in enumerate(boxes):
         mat = table[b.material]
         shape = Box(b.x1 - b.x0, b.y1 - b.y0, b.thickness)
         X = RigidTransform([0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1), b.z_top - 0.5 * b.thickness])
         name = f"terrain_{k}_{b.material}" if b.buried_id < 0 else f"buried_{b.buried_id}_{b.material}"
-        gid = plant.RegisterCollisionGeometry(world, X, shape, name, _proximity(mat, config, sap))
-        out[gid] = b
+        if not (b.buried_id < 0 and b.material in soft):
+            out[plant.RegisterCollisionGeometry(world, X, shape, name, _proximity(mat, config, sap))] = b
         if visual:
             color = np.array(mat.color, float)
             if b.buried_id >= 0:

@@ -1,8 +1,10 @@
 """Material presets under a Daisy foot: rigid ones barely sink, soft ones sink to their
-calibrated depth, a buried plate stops the foot (issue: foundation, terrain scenarios)."""
+calibrated depth, a buried plate stops the foot, and the layer has no cracks along tile lines
+or at material edges (issue: foundation, terrain scenarios)."""
 
 import pytest
 
+from tercap_drake.scenario import Patch
 from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage, static_stiffness
 
 
@@ -40,3 +42,59 @@ def test_buried_plate_stops_the_foot_at_its_depth(depth):
     plate = foot_sinkage("mattress", 2 * TRIPOD_LOAD_N, buried_depth=depth)
     assert free.sinkage_m > depth + 0.01
     assert depth <= plate.sinkage_m < depth + 0.002
+
+
+# A patch elsewhere cuts the mattress into tiles along y = 0.9; the foot stands on that line.
+_SEAM_PATCH = [Patch(material="plank", center=[0.95, 0.95], size=[0.1, 0.1])]
+
+
+def test_a_tile_line_is_no_crack_in_the_mattress():
+    plain = foot_sinkage("mattress").sinkage_m
+    on_line = foot_sinkage("mattress", patches=_SEAM_PATCH, foot_xy=(0.4, 0.89)).sinkage_m
+    assert on_line == pytest.approx(plain, rel=0.03)
+
+
+def test_boxes_per_tile_do_crack_on_the_line():
+    # The reason for the seamless volumes: one box per tile puts a zero-pressure face there.
+    boxes = foot_sinkage("mattress", patches=_SEAM_PATCH, foot_xy=(0.4, 0.89), seamless=False).sinkage_m
+    assert boxes > 1.3 * foot_sinkage("mattress").sinkage_m
+
+
+@pytest.mark.parametrize("x", [0.44, 0.47])  # the ball (radius 0.025) ends 5 mm short of the plank
+def test_mattress_beside_a_plank_is_as_soft_as_elsewhere(x):
+    plank = [Patch(material="plank", center=[0.75, 0.5], size=[0.5, 1.0])]
+    assert foot_sinkage("mattress", patches=plank, foot_xy=(x, 0.5)).sinkage_m == pytest.approx(
+        foot_sinkage("mattress").sinkage_m, rel=0.03)
+
+
+def test_plank_edge_is_hard():
+    plank = [Patch(material="plank", center=[0.75, 0.5], size=[0.5, 1.0])]
+    assert foot_sinkage("mattress", patches=plank, foot_xy=(0.5, 0.5)).sinkage_m < 0.003
+
+
+# Foam as one rectangle (Drake's box) and as an L-shaped region (the lattice mesh).
+@pytest.mark.parametrize("patches", [
+    [Patch(material="foam", center=[0.75, 0.5], size=[0.5, 1.0])],
+    [Patch(material="foam", center=[0.75, 0.5], size=[0.5, 1.0]),
+     Patch(material="mattress", center=[0.9, 0.9], size=[0.2, 0.2])]])
+def test_foam_mattress_edge_is_between_the_two(patches):
+    lo, hi = foot_sinkage("mattress").sinkage_m, foot_sinkage("foam").sinkage_m
+    for x in (0.47, 0.5, 0.53):
+        s = foot_sinkage("mattress", patches=patches, foot_xy=(x, 0.5)).sinkage_m
+        assert 0.95 * lo <= s <= 1.03 * hi
+
+
+def test_volume_mesh_tetrahedra_have_positive_volume_and_cover_the_region():
+    import numpy as np
+
+    from tercap_drake import scenario as scn
+    from tercap_drake.terrain import layer_volume_mesh
+    sc = scn.load_scenario("majority_mattress")
+    xs, ys, mats = scn.surface_tiling(sc)
+    for name in ("mattress", "plank"):
+        p, t = layer_volume_mesh(xs, ys, mats, name, sc.layer_thickness)
+        a, b, c, d = (p[t[:, k]] for k in range(4))
+        vol = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+        assert np.all(vol > 0)
+        area = sum((xs[i + 1] - xs[i]) * (ys[j + 1] - ys[j]) for j, i in zip(*np.nonzero(mats == name)))
+        assert vol.sum() == pytest.approx(area * sc.layer_thickness, rel=1e-9)
