@@ -67,7 +67,10 @@ class GaitConfig:
     position_tolerance: float = 0.02   # a node is reached within this distance [m]
     heading_tolerance: float = 0.03    # ... and this heading error [rad]
     start_delay: float = 0.5           # stand this long first so the body settles [s]
-    lift_wait: float = 0.8             # latest shift phase at which the stance tripod starts to rise
+    # Latest shift phase at which the stance tripod starts to rise. Its 7 cm rise then takes at
+    # least 0.3 s: compressed into 0.15 s (0.8) the legs' deceleration read 9-12 N in the observer,
+    # a phantom touch-down that cost six incomplete footfalls each time on planks.
+    lift_wait: float = 0.6
 
     @property
     def swing_points(self) -> int:
