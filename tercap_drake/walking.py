@@ -14,7 +14,7 @@ from pydrake.math import RollPitchYaw
 from tercap_drake import daisy as d
 from tercap_drake import sim_robot
 from tercap_drake.gait import limit_angle, planar_pose
-from tercap_drake.records import CsvRecorder
+from tercap_drake.records import CsvRecorder, write_json
 
 TRAJECTORY_COLUMNS = (["time", "x", "y", "z", "roll", "pitch", "yaw"]
                       + [f"phase_{i}" for i in range(d.NUM_LEGS)] + ["target_node"])
@@ -265,6 +265,8 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     metrics["contact_model"] = config.sim.contact.model
     metrics["localisation"] = config.perception.localisation if perception else "truth"
     if out_dir:
+        # What `tercap walk` writes too; also marks a finished run for the notebooks' reuse.
+        write_json(out_dir / "metrics.json", {k: v for k, v in metrics.items() if not k.startswith("_")})
         A = recorder.array()
         walk_top_view(out_dir / "top_view.png", scenario, path.as_array(), A[:, [1, 2, 6]],
                       title=f"tercap walk --path {path_name} on {scenario.name}")

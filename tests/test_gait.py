@@ -1,5 +1,6 @@
 """Tripod gait controller: cycloid, stepping, clamping, the LeafSystem, and closed-loop walks."""
 
+import json
 import math
 
 import numpy as np
@@ -107,6 +108,8 @@ def _walk(scenario, path_name, tmp_path, **kw):
     path = paths.make_path(path_name, sc, **kw)
     m = run_walk(sc, RunConfig(), path, path_name=path_name, out_dir=tmp_path, progress=False)
     assert (tmp_path / "trajectory.csv").is_file() and (tmp_path / "top_view.png").is_file()
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    assert written["fell"] == m["fell"] and written["distance_m"] == pytest.approx(m["distance_m"])
     return m
 
 
