@@ -432,7 +432,7 @@ end = np.array([start.pose[0] + 0.8, start.pose[1] + 0.3, 0.0])
 history = []
 plan = local.plan(smap, start, end, seed=1, history=history)
 print(f"replan: {plan.evaluations} evaluations in {plan.iterations} iterations; trace {plan.trace:.1f}")""",
-    """fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+    """fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), layout="constrained")
 ext = (smap.x[0] - 0.025, smap.x[-1] + 0.025, smap.y[0] - 0.025, smap.y[-1] + 0.025)
 gen20 = min(history, key=lambda h: abs(h[0] - 20))
 for ax, (title, paths_) in zip(axes, (("candidates at iteration %d" % gen20[0], gen20[1]), ("chosen after iteration %d" % history[-1][0], [plan.nodes]))):
@@ -442,8 +442,8 @@ for ax, (title, paths_) in zip(axes, (("candidates at iteration %d" % gen20[0], 
     ax.plot(*start.pose[:2], "ws", ms=8, label="local start"); ax.plot(*end[:2], "w^", ms=8, label="local end (on P_g)")
     ax.set_xlim(start.pose[0] - 1.5, start.pose[0] + 2.3); ax.set_ylim(start.pose[1] - 1.6, start.pose[1] + 1.6)
     ax.set_title(title); ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]")
-    fig.colorbar(im, ax=ax, fraction=0.046, label="map std")
 axes[0].legend(fontsize=8, loc="lower left")
+fig.colorbar(im, ax=axes, fraction=0.03, label="map std (score units)")
 fig.suptitle("CMA-ES local path over the map's uncertainty (thesis Fig 32)")
 show(fig, "05_cmaes_candidates")""",
     """md:## Closed-loop exploration with physics (thesis Fig 33)""",
@@ -496,10 +496,11 @@ Fig 32 behaviour: with a budget, minimising the covariance trace leads the robot
 regions, and in the sweep it finds buried objects sooner than the predetermined lawnmower at the
 same distance. The thesis' objective is blind to the measured values (only variances enter), so
 its path is the same on every arena for a given seed; the adaptive variant weights cells by the
-chance that they hide something stiffer than the majority terrain. In this sweep the adaptive
-variant did not beat plain CMA-ES (see the numbers above and the issue notes): with the
-measurement model's placeholder noise an object counts as found from a single stiff footfall,
-so homing in on a suspicion earns nothing.""",
+chance that they hide something stiffer than the majority terrain. Its lead over plain CMA-ES in
+the sweep above (one seed per arena) lies inside the spread between arenas: over the larger
+`tercap sweep --scenarios 20 --seeds 2` both medians were 0.667 (lawnmower 0.5). With physics,
+the 16 m exploration above found both hidden plates with no false-positive blob, where the
+thesis' Hyp. 5 asks that the planner lead the robot to what it has not yet measured.""",
 ]
 
 
