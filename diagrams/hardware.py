@@ -21,12 +21,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.common.value import AbstractValue
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from diagrams.pipeline import PipelineDiagram
+from diagrams.pipeline import ScenarioPipelineDiagram
 from hardware_interface.hebi_system import HebiHardwareSystem
 from tercap_drake import daisy as d
 from tercap_drake import daisy_model
 from tercap_drake.config import ConfigError
-from tercap_drake.scenario import map_grid
 
 
 class _MeasuredPose(LeafSystem):
@@ -49,7 +48,7 @@ class _MeasuredPose(LeafSystem):
         out.SetFromVector(x)
 
 
-class HardwareDiagram(PipelineDiagram):
+class HardwareDiagram(ScenarioPipelineDiagram):
     """``group``: a hebi-py group (``connect_daisy`` for the robot, ``make_imitation_group`` for
     a stand-in). ``scenario`` supplies the arena (map grid, planner bounds) and the start pose
     the odometry begins from."""
@@ -104,12 +103,6 @@ class HardwareDiagram(PipelineDiagram):
         self.display_plant = plant
         self.visualizer = MeshcatVisualizer.AddToBuilder(
             b, scene_graph, self.meshcat, MeshcatVisualizerParams(publish_period=1 / 20, role=Role.kIllustration))
-
-    def add_mapper(self, config=None):
-        return super().add_mapper(map_grid(self.scenario), config)
-
-    def add_planner(self, config=None):
-        return super().add_planner(self.scenario, config)
 
     def build(self):
         self.diagram = self.builder.Build()

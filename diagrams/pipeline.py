@@ -27,6 +27,7 @@ from tercap_drake.efsm import EndEffectorStateMachine
 from tercap_drake.gait import TripodGaitController
 from tercap_drake.localisation import LegOdometry, Localisation
 from tercap_drake.observer import EndEffectorStateObserver
+from tercap_drake.scenario import map_grid
 from tercap_drake.stiffness import StiffnessExtractor
 
 
@@ -194,3 +195,14 @@ class PipelineDiagram:
     # ------------------------------------------------------------------ during a run
     def eval(self, system, port: str):
         return system.GetOutputPort(port).Eval(system.GetMyContextFromRoot(self.simulator.get_context()))
+
+
+class ScenarioPipelineDiagram(PipelineDiagram):
+    """A pipeline on a scenario's arena (simulated or real robot): ``self.scenario`` gives the
+    map grid and the planner's arena and start pose."""
+
+    def add_mapper(self, config=None):
+        return super().add_mapper(map_grid(self.scenario), config)
+
+    def add_planner(self, config=None):
+        return super().add_planner(self.scenario, config)

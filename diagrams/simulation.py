@@ -18,12 +18,11 @@ import pathlib
 from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 
-from diagrams.pipeline import PipelineDiagram
+from diagrams.pipeline import ScenarioPipelineDiagram
 from tercap_drake import daisy as d
 from tercap_drake import sim_robot
 from tercap_drake.contact import ContactSensorSim
 from tercap_drake.localisation import TrackingCameraSim
-from tercap_drake.scenario import map_grid
 
 
 def make_meshcat() -> Meshcat:
@@ -31,7 +30,7 @@ def make_meshcat() -> Meshcat:
     return Meshcat(MeshcatParams(host="localhost"))
 
 
-class SimulationDiagram(PipelineDiagram):
+class SimulationDiagram(ScenarioPipelineDiagram):
 
     def __init__(self, scenario, config, *, meshcat: Meshcat | None = None, perception: bool = False,
                  publish_period: float = 1.0 / 32.0):
@@ -68,12 +67,6 @@ class SimulationDiagram(PipelineDiagram):
             self.visualizer = MeshcatVisualizer.AddToBuilder(
                 self.builder, self.robot.GetOutputPort("query_object"), self.meshcat,
                 MeshcatVisualizerParams(publish_period=self.publish_period, role=Role.kIllustration))
-
-    def add_mapper(self, config=None):
-        return super().add_mapper(map_grid(self.scenario), config)
-
-    def add_planner(self, config=None):
-        return super().add_planner(self.scenario, config)
 
     def build(self):
         self.diagram = self.builder.Build()
