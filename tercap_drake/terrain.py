@@ -61,25 +61,27 @@ def _proximity(material: scn.Material, config: ContactConfig, sap: bool) -> Prox
     return props
 
 
-# Vertex lines are added this far either side of every tile edge, so the field falls off over
-# the first offset (about what a box's field does for a foot sunk that deep) and not over a
-# whole coarse cell; elsewhere lines are at most _MAX_SPACING apart (the field does not vary
-# horizontally inside a region, so coarse cells cost nothing in accuracy).
+# Vertex lines are added this far either side of every edge where a region ends, so the field
+# falls off over the first offset (about what a box's field does for a foot sunk that deep) and
+# not over a whole coarse cell; elsewhere lines are at most _MAX_SPACING apart (the field does
+# not vary horizontally inside a region, so coarse cells cost nothing in accuracy). The offsets
+# are also the lines a blend overlap with a neighbouring soft material ends on.
 _EDGE_OFFSETS = (0.02, 0.05, 0.1)
 _MAX_SPACING = 0.3
+# A material at least this many times stiffer dominates where a soft one runs on under it.
 _STIFF_RATIO = 10.0
 # Kuhn's split of a cube into six tetrahedra along its 000-111 diagonal: conforming between
 # neighbouring cells of a rectilinear lattice because every cell is split the same way.
 _KUHN = [(0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)]
 
 
-def _lattice_lines(edges: np.ndarray, refine=None) -> np.ndarray:
+def _lattice_lines(edges: np.ndarray, refine) -> np.ndarray:
     """Vertex lines along one axis: every tile edge, the offsets around the edges in ``refine``
-    (default all; where the region actually ends), and fill so no gap exceeds _MAX_SPACING."""
+    (where the region actually ends), and fill so no gap exceeds _MAX_SPACING."""
     edges = np.asarray(edges, float)
     lo, hi = float(edges[0]), float(edges[-1])
     lines = set(float(e) for e in edges)
-    for e in (edges if refine is None else refine):
+    for e in refine:
         lines |= {e + o for o in _EDGE_OFFSETS} | {e - o for o in _EDGE_OFFSETS}
     v = np.array(sorted(x for x in lines if lo - 1e-12 <= x <= hi + 1e-12))
     # Merge lines closer than 5 mm (keeping the tile edges), then fill long gaps.
@@ -107,35 +109,33 @@ def _region_edges(xs, ys, member) -> tuple[list, list]:
 
 
 def layer_volume_mesh(xs, ys, mats, material: str, thickness: float, z_top: float = 0.0,
-                      extend_under=(), overlap: float = 0.0, blend_with=(), blend: float = 0.0):
+                      extend_under=(), blend_with=(), blend: float = 0.0):
     """Tetrahedral mesh (points (N, 3), tets (M, 4), positive volume) of the cells of a tiling
     (``xs``, ``ys``, ``mats`` as :func:`scenario.surface_tiling`) made of ``material``, as one
     layer of ``thickness`` below ``z_top``; three vertex levels put the field's peak at
     mid-thickness as in a box.
 
-    ``extend_under`` (materials) and ``overlap`` [m]: the region also reaches that far into
-    neighbouring tiles of those materials, so its own field is not zero right at the edge;
-    ``blend_with`` and ``blend`` [m] likewise for a (shorter) overlap with similar materials."""
+    ``extend_under`` (materials): the region also takes in every tile of those materials, so its
+    own field is not zero at their edges; ``blend_with`` and ``blend`` [m]: it reaches ``blend``
+    into neighbouring tiles of those (similar) materials."""
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
     member = np.isin(mats, [material])
     ex, ey = _region_edges(xs, ys, member)
-    # The extended region's edges lie up to the overlap beyond the tile edges; those offsets
-    # are lattice lines already (_EDGE_OFFSETS).
+    # A blend ends an offset beyond a region edge, a lattice line already (_EDGE_OFFSETS).
     X, Y = _lattice_lines(xs, ex), _lattice_lines(ys, ey)
     Z = np.array([z_top - thickness, z_top - 0.5 * thickness, z_top])
     cx, cy = 0.5 * (X[:-1] + X[1:]), 0.5 * (Y[:-1] + Y[1:])
     ti = np.clip(np.searchsorted(xs, cx) - 1, 0, len(xs) - 2)
     tj = np.clip(np.searchsorted(ys, cy) - 1, 0, len(ys) - 2)
     tile_mat = mats[np.ix_(tj, ti)]
-    inside = tile_mat == material  # (len(cy), len(cx))
-    if (overlap > 0 and extend_under) or (blend > 0 and blend_with):
+    inside = (tile_mat == material) | np.isin(tile_mat, list(extend_under))  # (len(cy), len(cx))
+    if blend > 0 and blend_with:
         near = np.full(inside.shape, np.inf)
         PX, PY = np.meshgrid(cx, cy)
         for r, c in zip(*np.nonzero(mats == material)):
             dx = np.maximum(np.maximum(xs[c] - PX, PX - xs[c + 1]), 0.0)
             dy = np.maximum(np.maximum(ys[r] - PY, PY - ys[r + 1]), 0.0)
             near = np.minimum(near, np.maximum(dx, dy))  # square corners: a rectangle stays one
-        inside |= np.isin(tile_mat, list(extend_under)) & (near <= overlap)
         inside |= np.isin(tile_mat, list(blend_with)) & (near <= blend)
     nx, ny = len(X), len(Y)
 
@@ -158,15 +158,14 @@ def layer_volume_mesh(xs, ys, mats, material: str, thickness: float, z_top: floa
     k, rem = np.divmod(used, nx * ny)
     j, i = np.divmod(rem, nx)
     points = np.column_stack([X[i], Y[j], Z[k]])
-    a, b, c, dd = (points[tets[:, n]] for n in range(4))
-    neg = np.einsum("ij,ij->i", np.cross(b - a, c - a), dd - a) < 0
+    neg = _signed_volumes(points, tets) < 0
     tets[neg, 1], tets[neg, 2] = tets[neg, 2].copy(), tets[neg, 1].copy()
     return points, tets
 
 
-def _volume(points, tets) -> float:
+def _signed_volumes(points, tets) -> np.ndarray:
     a, b, c, d = (points[tets[:, k]] for k in range(4))
-    return float(np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a).sum() / 6.0)
+    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
 
 
 def vtk_text(points, tets, title: str = "tercap terrain") -> str:
@@ -212,9 +211,9 @@ def _add_soft_region(plant, world, xs, ys, mats, names, name, table, config, sap
                < _STIFF_RATIO * E]
     for blend in (_EDGE_OFFSETS[0], _EDGE_OFFSETS[1]):
         points, tets = layer_volume_mesh(xs, ys, mats, name, t, extend_under=stiffer,
-                                         overlap=np.inf, blend_with=similar, blend=blend)
+                                         blend_with=similar, blend=blend)
         lo, hi = points.min(axis=0), points.max(axis=0)
-        rectangle = bool(np.isclose(_volume(points, tets), np.prod(hi - lo), rtol=1e-9))
+        rectangle = bool(np.isclose(_signed_volumes(points, tets).sum(), np.prod(hi - lo), rtol=1e-9))
         if rectangle:
             # Drake's own box: its coarse medial-axis mesh is cheaper in contact than the
             # lattice (standing: RTF 0.33 against 0.22).
@@ -243,8 +242,7 @@ def add_terrain(plant, scenario: scn.Scenario, config: ContactConfig, *, sap: bo
     table = scn.resolve_materials(scenario)
     world = plant.world_body()
     out = {}
-    surface = scn.surface_boxes(scenario)
-    boxes = surface + scn.buried_boxes(scenario)
+    boxes = scn.surface_boxes(scenario) + scn.buried_boxes(scenario)
     seamless = config.seamless and config.model == "hydroelastic"
     soft = set()
     if seamless:
