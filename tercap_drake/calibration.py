@@ -7,12 +7,14 @@ Stage: experiment (runs the walking diagram; the statistics are the stiffness ex
 """
 
 import math
+import pathlib
 
 import numpy as np
 
 from tercap_drake import daisy as d
 from tercap_drake import paths
 from tercap_drake.messages import Path
+from tercap_drake.records import write_json
 from tercap_drake.stiffness import THESIS_T_K, save_stiffness_scale, scale_from_measurements
 from tercap_drake.walking import run_walk
 
@@ -59,7 +61,7 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
     for x in used:
         if not x.accepted:
             rejected[x.reject_reason] = rejected.get(x.reject_reason, 0) + 1
-    return {
+    result = {
         "scenario": scenario.name,
         "per_leg": per_leg,
         "t_k": t_k,
@@ -75,6 +77,9 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
         "_stats": stats,
         "_measurements": used,
     }
+    if out_dir:  # replaces the calibration walk's own metrics.json with the Table 5 result
+        write_json(pathlib.Path(out_dir) / "metrics.json", {k: v for k, v in result.items() if not k.startswith("_")})
+    return result
 
 
 def write_scale(path, result: dict):

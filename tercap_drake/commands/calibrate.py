@@ -1,7 +1,6 @@
 """``tercap calibrate``: rebuild the per-leg stiffness scale t_k (thesis 5.4.4, Table 5)."""
 
 from tercap_drake.commands import common
-from tercap_drake.records import write_json
 from tercap_drake.stiffness import DEFAULT_SCALE_FILE
 
 HELP = "rebuild the per-leg stiffness scale t_k on the reference material (thesis 5.4.4)"
@@ -32,7 +31,5 @@ def run(args) -> int:
     if args.scale_out:
         print(f"stiffness scale: {write_scale(args.scale_out, result)}")
     plot_scale(out / "stiffness_scale.png", result)
-    metrics = {k: v for k, v in result.items() if not k.startswith("_")}
-    write_json(out / "metrics.json", metrics)
-    print(f"metrics: {out / 'metrics.json'}")
+    print(f"metrics: {out / 'metrics.json'}")  # written by calibrate()
     return 1 if result["fell"] else 0

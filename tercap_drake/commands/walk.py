@@ -4,7 +4,6 @@ import math
 
 from tercap_drake import paths
 from tercap_drake.commands import common
-from tercap_drake.records import write_json
 
 HELP = "walk a path with the tripod gait and measure the footfalls"
 
@@ -32,9 +31,7 @@ def run(args) -> int:
     meshcat = common.meshcat_if_asked(args)
     metrics = run_walk(scenario, config, path, path_name=args.path, duration=args.duration,
                        meshcat=meshcat, out_dir=out, replay=args.replay, log_path=args.log)
-    for k in ("_sim", "_recorder", "_log"):
-        metrics.pop(k)
-    write_json(out / "metrics.json", metrics)
+    # run_walk wrote out/metrics.json
     keys = ("sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "mean_speed_mps",
             "final_position_error_m", "final_heading_error_rad", "max_heading_error_rad",
             "min_body_height_m", "fell", "footfalls", "accepted", "classification_accuracy",
