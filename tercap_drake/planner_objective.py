@@ -136,14 +136,17 @@ class LocalTrace:
         r = np.clip(np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw, 0, self.var.shape[1] - w)
         c = np.clip(np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw, 0, self.var.shape[2] - w)
         off = np.arange(2 * hw + 1)
-        dy = ((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]).astype(np.float32) / np.float32(ls)
-        dx = ((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]).astype(np.float32) / np.float32(ls)
+        if self.nu != 1.5:
+            dy = ((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]).astype(np.float32) / np.float32(ls)
+            dx = ((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]).astype(np.float32) / np.float32(ls)
+            return _matern(np.sqrt(np.square(dy)[:, :, None] + np.square(dx)[:, None, :]), self.nu), r, c
+        s = math.sqrt(3.0) / ls  # Matern 3/2 of a = sqrt(3) d / ls, scaled before squaring
+        dy = (((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]) * s).astype(np.float32)
+        dx = (((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]) * s).astype(np.float32)
         a = np.square(dy)[:, :, None] + np.square(dx)[:, None, :]
         np.sqrt(a, out=a)
-        if self.nu != 1.5:
-            return _matern(a, self.nu), r, c
-        a *= np.float32(math.sqrt(3.0))
-        e = np.exp(-a)
+        e = np.negative(a)
+        np.exp(e, out=e)
         a += 1.0
         a *= e
         return a, r, c
@@ -155,21 +158,36 @@ class LocalTrace:
     def batch(self, cands) -> np.ndarray:
         """Tr_w for each candidate ``(xy, legs)`` of a list (one CMA-ES generation at a time:
         the dense algebra of all layers and candidates runs batched)."""
-        return np.array([self.trace0 + self._combine(p) for p in self._parts(cands)])
+        return self.trace0 + self._combine(self._reductions(cands), len(cands))
 
-    def _parts(self, cands) -> list:
-        """Per candidate, the variance reductions of its layers: [(layer, (row0, col0, dv))]."""
+    def _reductions(self, cands):
+        """The variance reductions of all candidates' layers, flat: (candidate, layer, cell, dv),
+        one entry per cell of each group's box (cell = row * cols + col on the padded grid).
+
+        A group is one candidate's footholds Z (k) on one layer. With S = k(Z, Z) - B k(X, Z)
+        + sigma_n^2 I = Li^-1 Li^-T (B the kriging weights of Z on the layer's observations), the
+        reduction on a cell c is |Li (k(Z, c) - B k(X, c))|^2, computed on the group's box (the
+        union of its footholds' kernel windows) with the observations whose weight in Li B is
+        above ``obs_tol``. All groups' k(Z, c) are scattered into one buffer in one step; per
+        group two small products remain."""
         L, P = len(self.var), len(cands)
-        groups = []
-        for xy, lg in cands:
-            xy = np.asarray(xy, float).reshape(-1, 2)
-            lg = np.asarray(lg, int) if self.gp.per_leg else np.zeros(len(xy), int)
-            groups.append([xy[lg == i] for i in range(L)])
-        K = max([len(Z) for g in groups for Z in g] + [1])
-        Zp = np.full((L, P, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]
-        for c, g in enumerate(groups):
-            for i, Z in enumerate(g):
-                Zp[i, c, :len(Z)] = Z
+        xy = [np.asarray(xy, float).reshape(-1, 2) for xy, _ in cands]
+        nf = np.array([len(z) for z in xy])
+        if not nf.sum():
+            return None
+        xy = np.concatenate(xy)
+        leg = (np.concatenate([np.asarray(lg, int).reshape(-1) for _, lg in cands]) if self.gp.per_leg
+               else np.zeros(len(xy), int))
+        gid = np.repeat(np.arange(P), nf) * L + leg          # group = (candidate, layer)
+        order = np.argsort(gid, kind="stable")
+        gid, xy = gid[order], xy[order]
+        count = np.bincount(gid, minlength=P * L)
+        first = np.concatenate([[0], np.cumsum(count)[:-1]])
+        slot = np.arange(len(gid)) - first[gid]              # position inside its group
+        K = int(count.max())
+        Zp = np.full((P * L, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]  # far dummies
+        Zp[gid, slot] = xy
+        Zp = Zp.reshape(P, L, K, 2).transpose(1, 0, 2, 3)     # (L, P, K, 2)
         ls, nu = self.ls, self.nu
         A = _matern(np.sqrt((Zp[..., :, None, 0] - Zp[..., None, :, 0]) ** 2
                             + (Zp[..., :, None, 1] - Zp[..., None, :, 1]) ** 2) / ls, nu)
@@ -181,56 +199,71 @@ class LocalTrace:
         A[..., np.arange(K), np.arange(K)] += self.sn2
         Li = np.linalg.inv(np.linalg.cholesky(A))              # (L, P, K, K)
         M = np.concatenate([Li, -(Li @ Bt.reshape(L, P, K, -1)[..., :self.m])], axis=3).astype(np.float32)
+        # the layer's observations that matter to a group: kriging weight above obs_tol
         keep = np.abs(M[..., K:]).max(axis=2) > self.obs_tol    # (L, P, m)
-        real = [(i, c) for c in range(P) for i in range(L) if len(groups[c][i])]
-        parts = [[] for _ in range(P)]
-        if not real:
-            return parts
-        Kw, R, Cc = self._windows(np.concatenate([groups[c][i] for i, c in real]))
+        for i, nn in enumerate(self.n_near):
+            keep[i, :, nn:] = False
+        # kernel windows of every foothold, scattered into per-group boxes (k, rows, cols)
+        Kw, R, Cc = self._windows(xy)
         w = Kw.shape[1]
-        ks = np.array([len(groups[c][i]) for i, c in real])
-        st = np.concatenate([[0], np.cumsum(ks)[:-1]])
-        bounds = np.column_stack([np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st),
-                                  np.maximum.reduceat(R, st) + w, np.maximum.reduceat(Cc, st) + w]).tolist()
-        near = [np.nonzero(keep[i, c, :self.n_near[i]])[0] for i, c in real]
-        for b, ((i, c), (r0, c0, r1, c1), p) in enumerate(zip(real, bounds, near)):
-            k, pos = int(ks[b]), int(st[b])
-            S = np.zeros((k, r1 - r0, c1 - c0), np.float32)
-            for j, (rr, cc) in enumerate(zip(R[pos:pos + k] - r0, Cc[pos:pos + k] - c0)):
-                S[j, rr:rr + w, cc:cc + w] = Kw[pos + j]
-            T = M[i, c, :k, :k] @ S.reshape(k, -1)
+        real = np.nonzero(count)[0]
+        st = first[real]
+        r0, c0 = np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st)
+        H, W = np.maximum.reduceat(R, st) + w - r0, np.maximum.reduceat(Cc, st) + w - c0
+        k = count[real]
+        base = np.concatenate([[0], np.cumsum(H * W * k)[:-1]])
+        g = np.searchsorted(real, gid)                         # foothold -> index into real
+        off = np.arange(w)
+        idx = ((base[g] + slot * H[g] * W[g])[:, None, None]
+               + ((R - r0[g])[:, None, None] + off[None, :, None]) * W[g][:, None, None]
+               + ((Cc - c0[g])[:, None, None] + off[None, None, :]))
+        buf = np.zeros(int(np.sum(H * W * k)), np.float32)
+        buf[idx.ravel()] = Kw.ravel()
+        li, lc = real % L, real // L
+        kept = keep[li, lc]                                     # (groups, m)
+        gi, pi = np.nonzero(kept)
+        split = np.searchsorted(gi, np.arange(1, len(real)))
+        out = []
+        for b, p in enumerate(np.split(pi, split)):
+            c, i = int(lc[b]), int(li[b])
+            kb, y0, x0, h, wd, o = int(k[b]), int(r0[b]), int(c0[b]), int(H[b]), int(W[b]), int(base[b])
+            T = M[i, c, :kb, :kb] @ buf[o:o + kb * h * wd].reshape(kb, h * wd)
             if len(p):
-                T += M[i, c][:k, K + p] @ self.KXR[i][p, r0:r1, c0:c1].reshape(len(p), -1)
-            parts[c].append((i, (r0, c0, np.einsum("ij,ij->j", T, T).reshape(r1 - r0, c1 - c0))))
-        return parts
+                T += M[i, c][:kb, K + p] @ self.KXR[i][p, y0:y0 + h, x0:x0 + wd].reshape(len(p), -1)
+            out.append((c, i, y0, x0, np.einsum("ij,ij->j", T, T).reshape(h, wd)))
+        return out
 
-    def _combine(self, parts) -> float:
-        """Change of Tr_w from per-layer variance reductions (layer, (row0, col0, dv))."""
-        if not parts:
-            return 0.0
+    def _combine(self, groups, P: int) -> np.ndarray:
+        """Change of Tr_w per candidate from the groups' variance reductions (:meth:`_reductions`:
+        candidate, layer, box origin, dv). With the BCM rule the layers' precision changes are
+        summed per cell on one canvas covering every box."""
+        dtr = np.zeros(P)
+        if not groups:
+            return dtr
         if not self.gp.per_leg or self.gp.combine == "equal":
-            dtr = 0.0
-            for i, (r0, c0, dv) in parts:
-                sl = (slice(r0, r0 + dv.shape[0]), slice(c0, c0 + dv.shape[1]))
+            for c, i, y0, x0, dv in groups:
+                sl = (slice(y0, y0 + dv.shape[0]), slice(x0, x0 + dv.shape[1]))
                 old = self.var[(i,) + sl]
-                dtr += float(np.sum(self.w[sl] * (np.maximum(old - dv, 0.0) - old)))
+                dtr[c] += float(np.vdot(self.w[sl], np.maximum(old - dv, 0.0) - old))
             return dtr / len(self.var)
-        R0, C0 = min(p[1][0] for p in parts), min(p[1][1] for p in parts)
-        R1 = max(p[1][0] + p[1][2].shape[0] for p in parts)
-        C1 = max(p[1][1] + p[1][2].shape[1] for p in parts)
-        prec = self.prec[R0:R1, C0:C1].copy()
-        for i, (r0, c0, dv) in parts:
+        R0, C0 = min(g[2] for g in groups), min(g[3] for g in groups)
+        R1 = max(g[2] + g[4].shape[0] for g in groups)
+        C1 = max(g[3] + g[4].shape[1] for g in groups)
+        canvas = np.zeros((P, R1 - R0, C1 - C0))
+        for c, i, y0, x0, dv in groups:
             h, wd = dv.shape
-            sl = (i, slice(r0, r0 + h), slice(c0, c0 + wd))
+            sl = (i, slice(y0, y0 + h), slice(x0, x0 + wd))
             d = np.subtract(self.var[sl], dv)
             np.maximum(d, self.floor, out=d)
             np.reciprocal(d, out=d)
             d -= self.inv[sl]
-            prec[r0 - R0:r0 - R0 + h, c0 - C0:c0 - C0 + wd] += d
-        np.maximum(prec, 1.0 / self.v0, out=prec)
-        np.reciprocal(prec, out=prec)
-        prec -= self.vcomb[R0:R1, C0:C1]
-        return float(np.vdot(self.w[R0:R1, C0:C1], prec))
+            canvas[c, y0 - R0:y0 - R0 + h, x0 - C0:x0 - C0 + wd] += d
+        # cells no box touches give 1/prec - vcomb = 0 exactly (the same arithmetic)
+        canvas += self.prec[R0:R1, C0:C1]
+        np.maximum(canvas, 1.0 / self.v0, out=canvas)
+        np.reciprocal(canvas, out=canvas)
+        canvas -= self.vcomb[R0:R1, C0:C1]
+        return canvas.reshape(P, -1) @ self.w[R0:R1, C0:C1].reshape(-1)
 
 
 def naive_trace(smap: StiffnessMap, xy, legs, gp: GpMapConfig | None = None, weights=None) -> float:
