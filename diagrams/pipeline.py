@@ -47,7 +47,9 @@ class PipelineDiagram:
         if self._feedforward_needed():
             zero = b.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(d.NUM_JOINTS)))
             b.Connect(zero.get_output_port(), self.robot.GetInputPort("tau_feedforward"))
-        self.observer = b.AddNamedSystem("observer", EndEffectorStateObserver())
+        # (a bare SimConfig, for robot-only diagrams, gets the default observer)
+        ocfg = config.perception.observer if hasattr(config, "perception") else None
+        self.observer = b.AddNamedSystem("observer", EndEffectorStateObserver(ocfg))
         for port in ("q", "v", "tau"):
             b.Connect(self.robot.GetOutputPort(port), self.observer.GetInputPort(port))
         pcfg = config.perception if perception else None

@@ -14,6 +14,7 @@ from tercap_drake.efsm import EfsmConfig
 from tercap_drake.gait import GaitConfig
 from tercap_drake.gp_map import GpMapConfig
 from tercap_drake.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
+from tercap_drake.observer import ObserverConfig
 from tercap_drake.planner_system import PlannerSystemConfig
 from tercap_drake.sim_robot import SimConfig
 from tercap_drake.stiffness import StiffnessExtractorConfig
@@ -31,6 +32,7 @@ class PerceptionConfig:
     frames: LocalisationConfig = dataclasses.field(default_factory=LocalisationConfig)
     camera: TrackingCameraConfig = dataclasses.field(default_factory=TrackingCameraConfig)
     odometry: LegOdometryConfig = dataclasses.field(default_factory=LegOdometryConfig)
+    observer: ObserverConfig = dataclasses.field(default_factory=ObserverConfig)
     contact: ContactConfig = dataclasses.field(default_factory=lambda: ContactConfig(
         mode="grf", hysteresis=True, f_on=8.0, f_off=4.0))
     contact_sensor: ContactSensorConfig = dataclasses.field(default_factory=ContactSensorConfig)

@@ -7,8 +7,10 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from tercap_drake import daisy as d
+from tercap_drake import scenario as scn
+from tercap_drake.run_config import RunConfig
 from tercap_drake.cli import main as tercap
-from tercap_drake.observer import EndEffectorStateObserver, observe
+from tercap_drake.observer import EndEffectorStateObserver, LegDynamics, ObserverConfig, observe
 
 RNG = np.random.default_rng(3)
 
@@ -42,7 +44,7 @@ def test_raised_leg_reads_zero_force():
 
 
 def test_leaf_system_ports_match_the_core():
-    sys = EndEffectorStateObserver()
+    sys = EndEffectorStateObserver(ObserverConfig(dynamics=False))
     ctx = sys.CreateDefaultContext()
     q = d.nominal_joint_positions()
     v = RNG.normal(size=18)
@@ -55,6 +57,56 @@ def test_leaf_system_ports_match_the_core():
     expected = observe(q, v, tau, X)
     for name, e in zip(("p_BF", "p_MF", "v_BF", "F_B"), expected):
         np.testing.assert_allclose(sys.GetOutputPort(name).Eval(ctx), e.ravel(), atol=1e-12)
+
+
+def test_leaf_system_removes_leg_inertia_with_the_backward_difference_of_v():
+    from pydrake.systems.analysis import Simulator
+    sys = EndEffectorStateObserver(ObserverConfig(dynamics=True, rate_hz=250.0))
+    ctx = sys.CreateDefaultContext()
+    q = d.nominal_joint_positions() + RNG.uniform(-0.1, 0.1, 18)
+    v1, v2, tau = RNG.normal(size=18), RNG.normal(size=18), RNG.normal(size=18)
+    X = RigidTransform(RollPitchYaw(0.0, 0.05, 0.3), [0.5, 0.5, 0.2])
+    for port, val in (("q", q), ("v", v1), ("tau", tau), ("X_MB", X)):
+        sys.GetInputPort(port).FixValue(ctx, val)
+    dyn = LegDynamics()
+    simulator = Simulator(sys, ctx)
+    simulator.Initialize()
+    # before two ticks: no acceleration known, velocity terms only
+    np.testing.assert_allclose(sys.GetOutputPort("F_B").Eval(ctx),
+                               observe(q, v1, tau, X, dyn.torques(q, v1, np.zeros(18)))[3].ravel(), atol=1e-12)
+    simulator.AdvanceTo(0.004)  # the tick at t = 0 remembers v1
+    sys.GetInputPort("v").FixValue(ctx, v2)
+    simulator.AdvanceTo(0.008)  # the tick at t = 0.004 sees v2: vdot
+    vdot = (v2 - v1) / 0.004
+    F = sys.GetOutputPort("F_B").Eval(ctx)
+    np.testing.assert_allclose(F, observe(q, v2, tau, X, dyn.torques(q, v2, vdot))[3].ravel(), atol=1e-9)
+    assert np.abs(F - observe(q, v2, tau, X)[3].ravel()).max() > 1.0  # the inertia is not negligible
+    # NaN velocity feedback: the quasi-static estimate, no crash and no NaN forces
+    sys.GetInputPort("v").FixValue(ctx, np.full(18, np.nan))
+    np.testing.assert_allclose(sys.GetOutputPort("F_B").Eval(ctx), observe(q, v2, tau, X)[3].ravel(), atol=1e-12)
+
+
+def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot():
+    """Against Drake's own inverse dynamics of the (floating) Daisy model with the chassis at
+    rest: the joint rows of CalcInverseDynamics equal LegDynamics.torques."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import MultibodyForces
+    from tercap_drake import daisy_model
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(daisy_model.MODEL_PATH))
+    plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    q, v, vd = d.nominal_joint_positions() + RNG.uniform(-0.2, 0.2, 18), RNG.normal(size=18), RNG.normal(size=18)
+    joints = [plant.GetJointByName(n) for n in d.joint_names()]
+    qi, vi = [j.position_start() for j in joints], [j.velocity_start() for j in joints]
+    qq, vv, aa = plant.GetPositions(ctx), np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
+    qq[qi], vv[vi], aa[vi] = q, v, vd
+    plant.SetPositions(ctx, qq)
+    plant.SetVelocities(ctx, vv)
+    tau = plant.CalcInverseDynamics(ctx, aa, MultibodyForces(plant))[vi]
+    np.testing.assert_allclose(LegDynamics().torques(q, v, vd), tau, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("scenario", ["flat_floor", "mattress"])
@@ -92,3 +144,41 @@ def test_point_contact_variant_stands_and_matches_contact_results(tmp_path):
         obs, con = np.array(c["grf_observer_z"]), np.array(c["grf_contact_z"])
         assert abs(c["sum_observer_z"] - m["weight_n"]) <= 0.03 * m["weight_n"]
         assert np.all(np.abs(obs - con) <= np.maximum(0.03 * np.abs(con), 1.0))
+
+
+def test_walking_leg_in_the_air_reads_near_zero_against_contact_results():
+    """Physics: walk 4 s on the floor; at every 250 Hz tick compare each foot's F_B z with
+    Drake's ContactResults. With the legs' inertia removed a foot in the air stays below the
+    contact estimator's 8 N on-threshold (measured: max 5.9 N, 99 % below 3.3 N) while the
+    quasi-static estimate of the same ticks reaches 10.8 N (a phantom contact), and in stance the
+    estimate stays as close to the truth as before."""
+    from diagrams.simulation import SimulationDiagram
+    from tercap_drake import sim_robot
+    from tercap_drake.messages import Path
+
+    sc = scn.load_scenario("flat_floor")
+    cfg = RunConfig()
+    sim = SimulationDiagram(sc, cfg)
+    sim.add_gait(cfg.gait)
+    x, y = sc.start.xy
+    sim.add_fixed_path(Path.from_array(np.array([[x, y, sc.start.yaw], [x + 1.0, y, sc.start.yaw]])))
+    sim.build()
+    sim.simulator.Initialize()
+    dyn, static, truth = [], [], []
+    for k in range(1, int(4.0 / 0.004)):
+        sim.simulator.AdvanceTo(k * 0.004)
+        if k * 0.004 < 1.0:
+            continue
+        q, v, tau = (sim.eval(sim.robot, p) for p in ("q", "v", "tau"))
+        X = sim.X_MB_port.Eval(sim.X_MB_port.get_system().GetMyContextFromRoot(sim.simulator.get_context()))
+        dyn.append(sim.eval(sim.observer, "F_B")[2::3])
+        static.append(observe(q, v, tau, X)[3][:, 2])
+        truth.append(sim_robot.foot_contact_forces_W(sim.eval(sim.robot, "contact_results"), sim.handles)[:, 2])
+    dyn, static, truth = map(np.array, (dyn, static, truth))
+    air, stance = truth == 0.0, truth > 20.0
+    assert air.sum() > 500 and stance.sum() > 500
+    on = cfg.perception.contact.f_on
+    assert np.abs(dyn[air]).max() < on - 1.0 and np.percentile(np.abs(dyn[air]), 99) < 4.0
+    assert np.abs(static[air]).max() > on
+    assert np.median(np.abs(dyn[stance] - truth[stance])) < 1.5
+    assert np.median(np.abs(dyn[stance] - truth[stance])) <= np.median(np.abs(static[stance] - truth[stance])) + 0.2
