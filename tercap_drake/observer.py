@@ -130,7 +130,7 @@ class EndEffectorStateObserver(LeafSystem):
             if not self.config.rate_hz > 0:
                 raise ValueError(f"ObserverConfig.rate_hz must be positive, got {self.config.rate_hz}")
             self._dyn = LegDynamics()
-            # [v (18), vdot (18), t, ticks seen]
+            # [v (18), vdot (18), t, v valid]
             self._xd = self.DeclareDiscreteState(2 * d.NUM_JOINTS + 2)
             # unrestricted, like the contact estimator and the EFSM: it reads v in the same
             # context as they do (a discrete update would see a discrete plant's next state)
@@ -155,7 +155,7 @@ class EndEffectorStateObserver(LeafSystem):
         dt = t - old[2 * n]
         vdot = (v - old[:n]) / dt if old[-1] > 0.5 and dt > 1e-9 else np.zeros(n)
         x[:n], x[n:2 * n] = v, np.where(np.isfinite(vdot), vdot, 0.0)  # NaN feedback: no inertia
-        x[2 * n:] = [t, min(old[-1] + 1.0, 2.0)]
+        x[2 * n:] = [t, 1.0]
 
     def _tau_a(self, context, q, v):
         n = d.NUM_JOINTS

@@ -136,15 +136,15 @@ class LocalTrace:
         r = np.clip(np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw, 0, self.var.shape[1] - w)
         c = np.clip(np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw, 0, self.var.shape[2] - w)
         off = np.arange(2 * hw + 1)
-        if self.nu != 1.5:
-            dy = ((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]).astype(np.float32) / np.float32(ls)
-            dx = ((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]).astype(np.float32) / np.float32(ls)
-            return _matern(np.sqrt(np.square(dy)[:, :, None] + np.square(dx)[:, None, :]), self.nu), r, c
-        s = math.sqrt(3.0) / ls  # Matern 3/2 of a = sqrt(3) d / ls, scaled before squaring
+        # distances scaled before squaring: by 1 / ls (r of _matern), for Matern 3/2 straight to
+        # its a = sqrt(3) d / ls
+        s = (math.sqrt(3.0) if self.nu == 1.5 else 1.0) / ls
         dy = (((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]) * s).astype(np.float32)
         dx = (((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]) * s).astype(np.float32)
         a = np.square(dy)[:, :, None] + np.square(dx)[:, None, :]
         np.sqrt(a, out=a)
+        if self.nu != 1.5:
+            return _matern(a, self.nu), r, c
         e = np.negative(a)
         np.exp(e, out=e)
         a += 1.0
@@ -161,8 +161,8 @@ class LocalTrace:
         return self.trace0 + self._combine(self._reductions(cands), len(cands))
 
     def _reductions(self, cands):
-        """The variance reductions of all candidates' layers, flat: (candidate, layer, cell, dv),
-        one entry per cell of each group's box (cell = row * cols + col on the padded grid).
+        """The variance reductions of all candidates' layers: one (candidate, layer, row0, col0,
+        dv) per group, dv on the group's box of the padded grid (empty without footholds).
 
         A group is one candidate's footholds Z (k) on one layer. With S = k(Z, Z) - B k(X, Z)
         + sigma_n^2 I = Li^-1 Li^-T (B the kriging weights of Z on the layer's observations), the
@@ -174,7 +174,7 @@ class LocalTrace:
         xy = [np.asarray(xy, float).reshape(-1, 2) for xy, _ in cands]
         nf = np.array([len(z) for z in xy])
         if not nf.sum():
-            return None
+            return []
         xy = np.concatenate(xy)
         leg = (np.concatenate([np.asarray(lg, int).reshape(-1) for _, lg in cands]) if self.gp.per_leg
                else np.zeros(len(xy), int))
