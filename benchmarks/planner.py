@@ -38,7 +38,7 @@ def build(seed: int = 0):
     nodes = lawnmower_lanes(sc.arena.size, (0.6, 0.6, 0.0), cfg.coverage_spacing, cfg.body_margin, False)
     fh, _ = KinematicGait(exact=True).walk(Path.from_array(nodes), WalkState((0.6, 0.6, 0.0)))
     # Keep every foothold: the benchmark needs 500 observations from one lawnmower pass.
-    keep_all = MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0)
+    keep_all = MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0, edge_reject_prob=0.0)
     accepted, rho = MeasurementModel(sc, keep_all, seed=seed).measure(fh.xy)
     gmap = StiffnessGpMap(GpMapConfig(), scn.map_grid(sc))
     used = i = 0

@@ -8,13 +8,19 @@ step clamping and reachability shrink, perfect execution), each touch-down is a 
 measurement drawn from the scenario's ground truth, and the GP map
 (:class:`tercap_drake.gp_map.StiffnessGpMap`) and the planner run in closed loop on it.
 
-Noise model (:class:`MeasurementModelConfig`; the defaults are placeholders, to be replaced by
-values measured in the physics runs): a footfall is rejected (no measurement, as the
-extractor's checks do) with ``reject_prob``; otherwise rho = mix of the soft and stiff score
-distributions by ``f``, the fraction of the foot disk (radius 0.025 m) over stiff truth
-(rigid surface or buried object), ``rho = (1 - f) N(soft_mean, soft_std) + f N(stiff_mean,
-stiff_std)``, clipped at 0: a foot that straddles a boundary gives an intermediate rho (the pink
-footholds of thesis Fig. 28).
+Noise model (:class:`MeasurementModelConfig`), fitted by :func:`fit_noise` to the footfalls of
+the physics runs in ``notebooks/data`` (``mixed_terrain`` and ``majority_mattress`` lawnmowers,
+thesis 6.3 experiments 1 and 2; each leg's first two footfalls, the start-up, left out): let
+``f`` be the fraction of the foot disk (radius 0.025 m) over stiff truth (rigid surface or buried
+object). A footfall is rejected (no measurement, as the extractor's checks 1-4 of thesis 5.4.1
+do) with ``reject_prob`` when ``f = 0``, ``stiff_reject_prob`` when ``f = 1`` and
+``edge_reject_prob`` in between. An accepted foot reads stiff with probability
+``min(1, f / edge_full)`` (in the physics a foot that rests on a plank's edge at all is carried
+by it: the stiffest support dominates, it does not average); a stiff reading is
+N(stiff_mean, stiff_std) on a rigid surface (0: the extractor scales K far beyond the reference
+to rho = 0) and N(buried_mean, buried_std) over a buried plate (the mattress above it stays in
+the load path); a soft reading is N(soft_mean, soft_std), except with ``false_stiff_prob`` a
+uniform value in [0, 0.5); rho is clipped into [0, 1] like eq. 9's scores.
 
 :func:`run_measurement_model` is the closed loop (planner -> footholds -> map -> planner)
 until the planner stops (distance budget or end of its path), scoring the map
@@ -23,6 +29,7 @@ until the planner stops (distance budget or end of its path), scoring the map
 
 import dataclasses
 import math
+import pathlib
 import time
 
 import numpy as np
@@ -37,19 +44,21 @@ from tercap_drake.planner import KinematicGait, PlannerConfig, WalkState, make_p
 
 @dataclasses.dataclass
 class MeasurementModelConfig:
-    """Foothold noise model, measured on the physics runs (tercap explore on majority_mattress,
-    after the first gait cycle): 25-30% of footfalls rejected (more over buried plates, whose
-    landings are abrupt), soft footfalls rho 0.94 +- 0.15 after clipping at 1 with about 2%
-    reading stiffer than 0.5, rigid ground and plates rho = 0."""
-    reject_prob: float = 0.25   # soft footfalls the extractor rejects (no measurement)
-    stiff_reject_prob: float = 0.35  # the same over rigid ground or a buried object
-    soft_mean: float = 1.0      # rho on the majority soft terrain (1 = reference mattress), before clipping
-    soft_std: float = 0.15      # its spread
-    false_stiff_prob: float = 0.02  # soft footfalls that read uniformly in [0, 0.5)
-    stiff_mean: float = 0.0     # rho on rigid ground or over a buried object
-    stiff_std: float = 0.05
-    foot_radius: float = 0.025  # [m] disk whose stiff fraction mixes the two
-    disk_points: int = 3        # rings of the disk sampling (1 + 3 k (k + 1) points)
+    """Foothold noise model. Defaults: :func:`fit_noise` on ``notebooks/data`` (1274 physics
+    footfalls after the start-up; tests/test_measurement_model.py checks they still agree)."""
+    reject_prob: float = 0.21        # footfalls on soft ground the extractor rejects (1122)
+    stiff_reject_prob: float = 0.30  # the same with the whole foot disk on stiff truth (112)
+    edge_reject_prob: float = 0.43   # the same straddling a stiff edge (40)
+    soft_mean: float = 0.99          # rho on the majority mattress, before clipping at 1
+    soft_std: float = 0.12           # (censored-normal fit: 46% of the readings clip at 1)
+    false_stiff_prob: float = 0.002  # soft readings below 0.5 away from stiff ground (2 of 882)
+    stiff_mean: float = 0.0          # rho on a rigid surface (all 70 readings on planks: 0)
+    stiff_std: float = 0.0
+    buried_mean: float = 0.23        # rho over a buried plate (8 readings, 0.16-0.27)
+    buried_std: float = 0.04
+    edge_full: float = 0.17          # stiff disk fraction from which the foot always reads stiff
+    foot_radius: float = 0.025       # [m] disk whose stiff fraction is f
+    disk_points: int = 3             # rings of the disk sampling (1 + 3 k (k + 1) points)
 
 
 def _disk_offsets(radius: float, n: int) -> np.ndarray:
@@ -63,9 +72,13 @@ def _disk_offsets(radius: float, n: int) -> np.ndarray:
     return np.array(pts)
 
 
-def stiff_at(sc: scn.Scenario, xy, table=None) -> np.ndarray:
-    """Ground-truth stiffness (rigid surface or buried object) at points (N, 2), vectorised
-    like ``scenario.truth_at``: later patches win; outside the arena is the rigid floor."""
+SOFT, RIGID, BURIED = 0, 1, 2
+
+
+def truth_kind(sc: scn.Scenario, xy, table=None) -> np.ndarray:
+    """Ground truth at points (N, 2), vectorised like ``scenario.truth_at``: ``RIGID`` (a rigid
+    surface; later patches win; outside the arena is the rigid floor), else ``BURIED`` (an object
+    under the surface), else ``SOFT``."""
     table = table or scn.resolve_materials(sc)
     xy = np.asarray(xy, float).reshape(-1, 2)
     x, y = xy[:, 0], xy[:, 1]
@@ -74,10 +87,16 @@ def stiff_at(sc: scn.Scenario, xy, table=None) -> np.ndarray:
     for p in sc.patches:
         inside = (np.abs(x - p.center[0]) <= p.size[0] / 2) & (np.abs(y - p.center[1]) <= p.size[1] / 2)
         rigid[inside] = table[p.material].rigid
-    for b in sc.buried:
-        rigid |= (np.abs(x - b.center[0]) <= b.size[0] / 2) & (np.abs(y - b.center[1]) <= b.size[1] / 2)
     rigid |= ~((x >= 0) & (x <= W) & (y >= 0) & (y <= H))
-    return rigid
+    buried = np.zeros(len(xy), bool)
+    for b in sc.buried:
+        buried |= (np.abs(x - b.center[0]) <= b.size[0] / 2) & (np.abs(y - b.center[1]) <= b.size[1] / 2)
+    return np.where(rigid, RIGID, np.where(buried, BURIED, SOFT))
+
+
+def stiff_at(sc: scn.Scenario, xy, table=None) -> np.ndarray:
+    """Ground-truth stiffness (rigid surface or buried object) at points (N, 2)."""
+    return truth_kind(sc, xy, table) != SOFT
 
 
 class MeasurementModel:
@@ -89,23 +108,90 @@ class MeasurementModel:
         self.rng = np.random.default_rng(seed)
         self.disk = _disk_offsets(self.cfg.foot_radius, self.cfg.disk_points)
 
-    def stiff_fraction(self, xy) -> np.ndarray:
+    def fractions(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """(rigid, buried) fractions (N,) of the foot disks at xy (N, 2)."""
         xy = np.asarray(xy, float).reshape(-1, 2)
         pts = (xy[:, None, :] + self.disk[None]).reshape(-1, 2)
-        return stiff_at(self.sc, pts, self.table).reshape(len(xy), -1).mean(axis=1)
+        kind = truth_kind(self.sc, pts, self.table).reshape(len(xy), -1)
+        return (kind == RIGID).mean(axis=1), (kind == BURIED).mean(axis=1)
+
+    def stiff_fraction(self, xy) -> np.ndarray:
+        """f (N,): the fraction of each foot disk over stiff truth."""
+        fr, fb = self.fractions(xy)
+        return fr + fb
 
     def measure(self, xy) -> tuple[np.ndarray, np.ndarray]:
         """(accepted (N,) bool, rho (N,), nan where rejected) for touch-downs at xy (N, 2)."""
         c, n = self.cfg, len(np.asarray(xy).reshape(-1, 2))
-        f = self.stiff_fraction(xy)
+        fr, fb = self.fractions(xy)
+        f = fr + fb
         soft = self.rng.normal(c.soft_mean, c.soft_std, n)
         false = self.rng.random(n) < c.false_stiff_prob
         soft = np.where(false, 0.5 * self.rng.random(n), soft)
-        stiff = self.rng.normal(c.stiff_mean, c.stiff_std, n)
-        reject = np.where(f > 0.5, c.stiff_reject_prob, c.reject_prob)
+        stiff = np.where(fr > 0, self.rng.normal(c.stiff_mean, c.stiff_std, n),
+                         self.rng.normal(c.buried_mean, c.buried_std, n))
+        reads_stiff = self.rng.random(n) < np.minimum(1.0, f / c.edge_full)
+        reject = np.where(f <= 0, c.reject_prob, np.where(f >= 1, c.stiff_reject_prob, c.edge_reject_prob))
         accepted = self.rng.random(n) >= reject
-        rho = np.clip((1.0 - f) * soft + f * stiff, 0.0, 1.0)  # eq. 9 scores lie in [0, 1]
+        rho = np.clip(np.where(reads_stiff, stiff, soft), 0.0, 1.0)  # eq. 9 scores lie in [0, 1]
         return accepted, np.where(accepted, rho, np.nan)
+
+
+def fit_noise(runs=None, startup: int = 2) -> tuple[MeasurementModelConfig, dict]:
+    """Fit :class:`MeasurementModelConfig` to physics footfalls: ``runs`` is a list of
+    (scenario name, footfalls.csv) as ``tercap explore``/``walk`` write them (columns ``sequence,
+    x, y, rho, accepted``), by default the two lawnmowers of ``notebooks/data``. Each leg's first
+    ``startup`` footfalls are left out. Returns the fitted config (rounded as the defaults are)
+    and the counts it rests on.
+
+    Per footfall f (the stiff disk fraction at its touch-down x, y) splits the rejection rates
+    (f = 0, 0 < f < 1, f = 1). Soft readings (f = 0, accepted): the share below 0.5 is
+    ``false_stiff_prob``, the rest a normal censored at 1 (maximum likelihood). Stiff readings
+    (f = 1): mean and std over rigid surfaces and over buried objects. ``edge_full``: maximum
+    likelihood of "reads stiff (rho < 0.5) with probability min(1, f / edge_full)" on the
+    accepted edge footfalls (grid of 0.01)."""
+    import csv
+    from scipy import optimize, stats
+    root = pathlib.Path(__file__).resolve().parents[1] / "notebooks" / "data"
+    runs = runs or [("mixed_terrain", root / "mixed_terrain_footfalls.csv"),
+                    ("majority_mattress", root / "majority_mattress_footfalls.csv")]
+    F, FR, ACC, RHO = [], [], [], []
+    for name, path in runs:
+        model = MeasurementModel(scn.load_scenario(name))
+        with open(path, newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r["sequence"]) > startup]
+        fr, fb = model.fractions([[float(r["x"]), float(r["y"])] for r in rows])
+        F.append(fr + fb)
+        FR.append(fr)
+        ACC.append([r["accepted"] in ("1", "True", "true") for r in rows])
+        RHO.append([float(r["rho"]) if r["rho"] not in ("", "nan") else np.nan for r in rows])
+    f, fr, acc, rho = (np.concatenate(v) for v in (F, FR, ACC, RHO))
+    acc = acc.astype(bool)
+    soft, full, edge = f <= 0, f >= 1, (f > 0) & (f < 1)
+    s = rho[soft & acc]
+    false = s < 0.5
+    s = s[~false]
+    cens = s >= 1.0 - 1e-9
+
+    def nll(p):
+        mu, sd = p[0], math.exp(p[1])
+        return -(stats.norm.logpdf(s[~cens], mu, sd).sum() + cens.sum() * stats.norm.logsf(1.0, mu, sd))
+    mu, lsd = optimize.minimize(nll, [1.0, math.log(0.15)], method="Nelder-Mead").x
+    rig, bur = rho[full & acc & (fr > 0)], rho[full & acc & (fr <= 0)]
+    fe, se = f[edge & acc], rho[edge & acc] < 0.5
+    grid = np.arange(0.01, 1.0001, 0.01)
+    ll = [np.sum(np.where(se, np.log(np.clip(fe / e, 1e-12, 1)), np.log(np.clip(1 - fe / e, 1e-12, 1))))
+          for e in grid]
+    rnd = lambda v, k=2: float(round(float(v), k))  # noqa: E731
+    cfg = MeasurementModelConfig(
+        reject_prob=rnd(1 - acc[soft].mean()), stiff_reject_prob=rnd(1 - acc[full].mean()),
+        edge_reject_prob=rnd(1 - acc[edge].mean()), soft_mean=rnd(mu), soft_std=rnd(math.exp(lsd)),
+        false_stiff_prob=rnd(false.mean(), 3), stiff_mean=rnd(rig.mean()), stiff_std=rnd(rig.std(ddof=1)),
+        buried_mean=rnd(bur.mean()), buried_std=rnd(bur.std(ddof=1)), edge_full=rnd(grid[int(np.argmax(ll))]))
+    counts = {"soft": int(soft.sum()), "full": int(full.sum()), "edge": int(edge.sum()),
+              "soft_accepted": int((soft & acc).sum()), "false_stiff": int(false.sum()),
+              "rigid_accepted": len(rig), "buried_accepted": len(bur), "edge_accepted": int(len(fe))}
+    return cfg, counts
 
 
 def full_lawnmower_length(sc: scn.Scenario, cfg: PlannerConfig | None = None) -> float:

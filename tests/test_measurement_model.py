@@ -8,8 +8,8 @@ import pytest
 
 from tercap_drake import scenario as scn
 from tercap_drake.commands import sweep
-from tercap_drake.measurement_model import (MeasurementModel, MeasurementModelConfig, full_lawnmower_length,
-                                            run_measurement_model, stiff_at)
+from tercap_drake.measurement_model import (MeasurementModel, MeasurementModelConfig, fit_noise,
+                                            full_lawnmower_length, run_measurement_model, stiff_at)
 from tercap_drake.planner import PlannerConfig
 from tercap_drake.random_arena import random_scenario
 
@@ -17,25 +17,42 @@ from tercap_drake.random_arena import random_scenario
 def test_rho_drawn_from_ground_truth():
     sc = scn.load_scenario("majority_mattress")
     plate, plank = sc.buried[0], sc.patches[0]
-    model = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0), seed=3)
-    n = 400
+    keep = MeasurementModelConfig(reject_prob=0.0, stiff_reject_prob=0.0, edge_reject_prob=0.0)
+    model = MeasurementModel(sc, keep, seed=3)
+    n = 2000
     soft = np.tile([[2.4, 0.8]], (n, 1))
     on_plate = np.tile([plate.center], (n, 1))
     on_plank = np.tile([plank.center], (n, 1))
-    edge = np.tile([[plank.center[0] - plank.size[0] / 2, plank.center[1]]], (n, 1))  # foot half on it
+    x_edge = plank.center[0] - plank.size[0] / 2
+    edge = np.tile([[x_edge, plank.center[1]]], (n, 1))  # foot half on it
+    rim = np.tile([[x_edge - 0.02, plank.center[1]]], (n, 1))  # a sliver of the disk on it
     rho = {k: model.measure(xy)[1] for k, xy in
-           (("soft", soft), ("plate", on_plate), ("plank", on_plank), ("edge", edge))}
-    # N(1, 0.15) clipped at 1 (eq. 9), 2% false stiff readings: as measured in the physics runs
-    assert rho["soft"].mean() == pytest.approx(0.93, abs=0.03) and (rho["soft"] <= 1.0).all()
-    assert 0.0 < np.mean(rho["soft"] < 0.5) < 0.06
-    assert rho["plate"].mean() < 0.06 and rho["plank"].mean() < 0.06 and (rho["plate"] >= 0).all()
-    assert 0.3 < rho["edge"].mean() < 0.7  # the foot disk straddles the plank's edge
+           (("soft", soft), ("plate", on_plate), ("plank", on_plank), ("edge", edge), ("rim", rim))}
+    # as fitted to the physics footfalls: N(0.99, 0.12) clipped at 1, 0.2% false stiff readings
+    assert rho["soft"].mean() == pytest.approx(0.94, abs=0.01) and (rho["soft"] <= 1.0).all()
+    assert np.mean(rho["soft"] >= 1.0) == pytest.approx(0.46, abs=0.04)
+    assert np.mean(rho["soft"] < 0.5) < 0.01
+    # a plate under the mattress reads 0.23 +- 0.04, a plank 0 (the extractor's clip)
+    assert rho["plate"].mean() == pytest.approx(0.23, abs=0.01) and rho["plate"].std() == pytest.approx(0.04, abs=0.01)
+    assert (rho["plank"] == 0.0).all()
+    # a foot on an edge is carried by the stiff side: it reads stiff, not an average
+    assert np.mean(rho["edge"] == 0.0) == 1.0
+    f_rim = model.stiff_fraction(rim[:1])[0]
+    assert 0 < f_rim < 0.17 and np.mean(rho["rim"] == 0.0) == pytest.approx(f_rim / 0.17, abs=0.04)
     assert model.stiff_fraction([plank.center, [2.4, 0.8]]).tolist() == [1.0, 0.0]
-    assert stiff_at(sc, [[-0.1, 1.0], [2.4, 0.8]]).tolist() == [True, False]  # floor outside
+    assert stiff_at(sc, [[-0.1, 1.0], [2.4, 0.8], plate.center]).tolist() == [True, False, True]  # floor outside
     acc, r = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.3), seed=1).measure(soft)
-    assert 0.2 < 1 - acc.mean() < 0.4 and np.isnan(r[~acc]).all()
+    assert 0.27 < 1 - acc.mean() < 0.33 and np.isnan(r[~acc]).all()
     acc, _ = MeasurementModel(sc, MeasurementModelConfig(stiff_reject_prob=0.6), seed=1).measure(on_plate)
-    assert 0.5 < 1 - acc.mean() < 0.7
+    assert 0.57 < 1 - acc.mean() < 0.63
+    acc, _ = MeasurementModel(sc, MeasurementModelConfig(edge_reject_prob=0.9), seed=1).measure(edge)
+    assert 0.87 < 1 - acc.mean() < 0.93
+
+
+def test_noise_defaults_are_the_fit_to_the_physics_footfalls():
+    cfg, counts = fit_noise()
+    assert cfg == MeasurementModelConfig(), "refit: paste fit_noise()'s values into MeasurementModelConfig"
+    assert counts["soft"] > 1000 and counts["full"] > 100 and counts["buried_accepted"] >= 8
 
 
 def test_random_arenas_valid_and_reproducible():
