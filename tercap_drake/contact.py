@@ -44,6 +44,10 @@ class ContactConfig:
     hysteresis: bool = False
     f_on: float = 5.0
     f_off: float = 1.0
+    # Contact ends only after this many consecutive samples without it (1: at once). A landing
+    # foot's estimate can dip for a tick as the leg decelerates on a light first contact; one
+    # such dip must not end the footfall (it would start a new sequence at the next tick).
+    release_samples: int = 1
     r_c: list[float] = dataclasses.field(default_factory=lambda: [0.1] * NUM_LEGS)
 
     def validate(self) -> None:
@@ -53,6 +57,8 @@ class ContactConfig:
             raise ValueError(f"ContactConfig.rate_hz must be positive, got {self.rate_hz}")
         if self.hysteresis and self.f_off > self.f_on:
             raise ValueError(f"ContactConfig: f_off ({self.f_off}) must not exceed f_on ({self.f_on})")
+        if int(self.release_samples) < 1:
+            raise ValueError(f"ContactConfig.release_samples must be >= 1, got {self.release_samples}")
         if len(self.r_c) != NUM_LEGS:
             raise ValueError(f"ContactConfig.r_c needs {NUM_LEGS} thresholds, got {len(self.r_c)}")
 
@@ -94,6 +100,16 @@ def estimate_contact(config: ContactConfig, signal, previous=None) -> np.ndarray
         return contact_from_grf(fz, previous, f_c=config.f_c, hysteresis=config.hysteresis,
                                 f_on=config.f_on, f_off=config.f_off)
     return contact_from_sensor(signal, config.r_c)
+
+
+def release_after(c_raw, previous, misses, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Debounce the end of contact: a foot that was in contact (``previous``) stays so until
+    ``n`` consecutive raw samples say otherwise. ``misses`` counts them per leg; returns
+    (C, misses)."""
+    c_raw, prev = np.asarray(c_raw, bool), np.asarray(previous, bool)
+    misses = np.where(prev & ~c_raw, np.asarray(misses, int) + 1, 0)
+    c = c_raw | (prev & (misses < n))
+    return c, np.where(c & ~c_raw, misses, 0)
 
 
 def foot_forces_W(contact_results: ContactResults, foot_of_geometry: dict) -> np.ndarray:
@@ -145,6 +161,7 @@ class ContactEstimator(LeafSystem):
         else:
             self._u = self.DeclareVectorInputPort("contact_sensor", NUM_LEGS)
         self._xd = self.DeclareDiscreteState(NUM_LEGS)
+        self._misses = self.DeclareDiscreteState(NUM_LEGS)  # samples without contact, per leg
         # An unrestricted update (not a discrete one) so the estimator reads its input before
         # the other stages' updates at the same tick, as the EFSM and the run logger do: a
         # discrete update would see joint torques already moved by the gait controller's new
@@ -156,7 +173,10 @@ class ContactEstimator(LeafSystem):
     def _update(self, context, state):
         previous = context.get_discrete_state(self._xd).value() > 0.5
         c = estimate_contact(self.config, self._u.Eval(context), previous)
+        c, misses = release_after(c, previous, context.get_discrete_state(self._misses).value(),
+                                  int(self.config.release_samples))
         state.get_mutable_discrete_state(self._xd).SetFromVector(c.astype(float))
+        state.get_mutable_discrete_state(self._misses).SetFromVector(misses.astype(float))
 
 
 class ContactSensorSim(LeafSystem):

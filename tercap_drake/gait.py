@@ -26,6 +26,19 @@ really leaves the ground), handing over the load smoothly (smoothstep profile).
 This is the EFSM's LND phase (thesis 5.3.5): the stance leg's force grows from touch-down to
 full weight acceptance quasi-statically, which is what the stiffness regression wants.
 
+The rise waits for the ground (when the contact estimate B is connected). The EFSM ends a
+stance (WAS -> TKO, Table 4) only at a moment when all six feet are down, and on uneven ground a
+landing foot that keeps sinking after it touched tilts the body off a stance foot. So the
+handover goes leg by leg (:class:`Handover`): a landing foot that reads contact stops sinking
+(it slows to rest within ``probe_stop``: stopping dead on a first light contact rebounds and
+flickers B); a foot still in the air at ``lift_wait`` of the shift - on a flat floor the feet
+reach the ground only at the end of the sink, where a tripod straddles a plank and the mattress
+one foot's ground is centimetres lower - reaches further down at ``probe_speed`` while the
+shift's clock waits, up to ``probe_depth`` (a hole: the shift goes on without it). Once every
+landing foot rests on the ground, the stance tripod rises and the landing feet go from where
+they rest to the stance height, as the nominal sink would. A half cycle that waited is longer
+by the wait, about 0.2 s on a flat floor.
+
 Swing trajectory. The thesis' eq. 16-19 carry typos (eq. 17 reads ``r (t - cos t)``). We use the
 true cycloid, for phase s in [0, 1]:
 
@@ -38,6 +51,7 @@ Touch-down targets are placed half a step ahead of the neutral stance (assuming 
 equals this one), which keeps the feet centred on the neutral stance over a cycle.
 """
 
+import copy
 import dataclasses
 import math
 
@@ -71,6 +85,12 @@ class GaitConfig:
     # least 0.3 s: compressed into 0.15 s (0.8) the legs' deceleration read 9-12 N in the observer,
     # a phantom touch-down that cost six incomplete footfalls each time on planks.
     lift_wait: float = 0.6
+    # A landing foot that is not down by lift_wait reaches further at probe_speed, up to
+    # probe_depth below its target, while the weight shift waits, so the stance tripod only rises
+    # once all six feet are down (the EFSM's WAS -> TKO needs sum(B) = 6, Table 4).
+    probe_speed: float = 0.05          # [m/s]
+    probe_depth: float = 0.05          # [m]
+    probe_stop: float = 0.02           # a reaching foot that touched slows to rest in this time [s]
 
     @property
     def swing_points(self) -> int:
@@ -182,11 +202,14 @@ class TripodGait:
         return p, dp
 
     def shift_feet(self, plan: HalfCycle, u: float, u_lift: float | None = None,
-                   lift_rate: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                   lift_rate: float = 1.0, landing_z=None) -> tuple[np.ndarray, np.ndarray]:
         """Foot positions in B and rates d/du during the weight shift, u in [0, 1]: the landed
         tripod sinks to the stance height, the other rises by lift_height (unless the plan only
         settles the raised tripod back down). ``u_lift`` (default ``u``) is the rise's own
-        progress, which may start later (see TripodGaitController), ``lift_rate`` du_lift/du."""
+        progress, which may start later (see TripodGaitController), ``lift_rate`` du_lift/du.
+        ``landing_z = (z_from, z_to)`` (6-vectors, landing rows used): the landing feet go from
+        where they came to rest to their final heights with the rise's profile instead of
+        sinking with u (see :class:`Handover`)."""
         if plan.skip_swing:
             p = plan.p_start.copy()
         else:
@@ -194,7 +217,8 @@ class TripodGait:
         dp = np.zeros_like(p)
         f, df = smoothstep(u)
         z_stance = self.neutral[0, 2]
-        for leg in d.TRIPODS[plan.swing_tripod]:
+        landing = list(d.TRIPODS[plan.swing_tripod])
+        for leg in landing:
             drop = z_stance - p[leg, 2]
             p[leg, 2] += drop * f
             dp[leg, 2] = drop * df
@@ -205,11 +229,17 @@ class TripodGait:
             for leg in d.TRIPODS[1 - plan.swing_tripod]:
                 p[leg, 2] += rise * g
                 dp[leg, 2] = rise * dg
+            if landing_z is not None:
+                z_from, z_to = (np.asarray(z)[landing] for z in landing_z)
+                p[landing, 2] = z_from + (z_to - z_from) * g
+                dp[landing, 2] = (z_to - z_from) * dg
         return p, dp
 
-    def targets(self, plan: HalfCycle, tau: float, lift_from: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    def targets(self, plan: HalfCycle, tau: float, lift_from: float = 0.0,
+                landing_z=None) -> tuple[np.ndarray, np.ndarray]:
         """Foot positions in B and velocities [m/s] at time ``tau`` into the half cycle; the
-        stance tripod's rise in the weight shift starts at shift phase ``lift_from``."""
+        stance tripod's rise in the weight shift starts at shift phase ``lift_from``;
+        ``landing_z`` as in :meth:`shift_feet`."""
         cfg = self.config
         t_swing = cfg.swing_points * cfg.dt
         t_shift = cfg.double_support
@@ -221,14 +251,15 @@ class TripodGait:
         u = (tau - t_swing) / t_shift
         if lift_from > 0.0:
             rate = 1.0 / max(1.0 - lift_from, 1e-6)
-            p, dp = self.shift_feet(plan, u, min(max((u - lift_from) * rate, 0.0), 1.0), rate)
+            p, dp = self.shift_feet(plan, u, min(max((u - lift_from) * rate, 0.0), 1.0), rate, landing_z)
         else:
-            p, dp = self.shift_feet(plan, u)
+            p, dp = self.shift_feet(plan, u, landing_z=landing_z)
         return p, dp / t_shift
 
-    def end_of(self, plan: HalfCycle) -> np.ndarray:
+    def end_of(self, plan: HalfCycle, landing_z=None) -> np.ndarray:
         cfg = self.config
-        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support + 1e-9)[0]
+        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support + 1e-9,
+                            landing_z=landing_z)[0]
 
     def settle(self, swing_tripod: int, p_now: np.ndarray) -> HalfCycle:
         """A half cycle without a swing that brings the raised tripod back down to stance."""
@@ -309,6 +340,84 @@ def next_step(follower: Follower, pose, config: GaitConfig) -> tuple[np.ndarray,
     return step, turn
 
 
+class Handover:
+    """One weight shift's landing, leg by leg (pure core of the contact-gated handover; see the
+    module docstring). Feed it the shift phase ``u``, the contact estimate ``B`` and the nominal
+    landing heights and velocities each control tick; it says where the landing feet go, whether
+    the shift's clock must wait, and when the stance tripod may rise (``lift_from``)."""
+
+    def __init__(self, config: GaitConfig, landing, z_stance: float):
+        self.config, self.landing, self.z_stance = config, tuple(landing), z_stance
+        self.down: set[int] = set()          # latched: flickers of a light first contact are ignored
+        self.z = np.full(6, np.nan)          # commanded height of a foot off the nominal sink
+        self.speed = np.zeros(6)             # its downward speed [m/s]
+        self.decel = np.zeros(6)
+        self.z_floor = np.full(6, np.nan)    # the deepest a reaching foot may go
+        self.lift_from = -1.0                # shift phase at which the rise started (-1: not yet)
+        self.landing_z = None                # (z_from, z_to) once the rise started
+        self.waited_ticks = 0
+
+    def copy(self) -> "Handover":
+        new = copy.copy(self)
+        new.down = set(self.down)
+        for name in ("z", "speed", "decel", "z_floor"):
+            setattr(new, name, getattr(self, name).copy())
+        return new
+
+    def step(self, u: float, B, z_nom: np.ndarray, vz_nom: np.ndarray) -> bool:
+        """One tick before the rise, from the second half of the swing on (``u`` < 0 there:
+        a foot that meets the ground before its swing ends stops there too, instead of
+        pressing on to the end of the cycloid and tipping the body off a stance foot).
+        ``z_nom``/``vz_nom``: the landing feet's nominal height and vertical velocity [m/s]
+        (6-vectors). Returns True when the shift's clock must wait."""
+        cfg, dt = self.config, self.config.dt
+        waiting = u >= cfg.lift_wait
+        moving = False
+        for leg in self.landing:
+            if leg not in self.down and B[leg] > 0.5:
+                self.down.add(leg)
+                if np.isnan(self.z[leg]):   # touched on the nominal sink: carry on from there
+                    self.z[leg], self.speed[leg] = z_nom[leg], max(-vz_nom[leg], 0.0)
+                self.decel[leg] = self.speed[leg] / max(cfg.probe_stop, dt)
+            if leg in self.down:           # slow to rest instead of stopping dead (a rebound)
+                self.speed[leg] = max(self.speed[leg] - self.decel[leg] * dt, 0.0)
+            elif waiting:                  # still in the air at lift_wait: reach further down
+                if np.isnan(self.z[leg]):
+                    self.z[leg] = z_nom[leg]
+                    self.z_floor[leg] = z_nom[leg] - cfg.probe_depth
+                self.speed[leg] = cfg.probe_speed if self.z[leg] > self.z_floor[leg] else 0.0
+            else:
+                continue
+            self.z[leg] = max(self.z[leg] - self.speed[leg] * dt, self.z_floor[leg]) \
+                if not np.isnan(self.z_floor[leg]) else self.z[leg] - self.speed[leg] * dt
+            moving |= self.speed[leg] > 0.0
+        all_down = all(leg in self.down for leg in self.landing)
+        if not moving and (all_down or waiting) and u >= 0.0:
+            self.start_rise(min(u, cfg.lift_wait), z_nom)
+            return False
+        if waiting:
+            self.waited_ticks += 1
+        return waiting
+
+    def start_rise(self, lift_from: float, z_nom: np.ndarray) -> None:
+        """From here the landing feet go from where they rest to the stance height (like the
+        nominal sink: the body follows the ground under the new stance tripod; keeping the
+        touch heights' differences instead lets the body's tilt wander from step to step)."""
+        self.lift_from = lift_from
+        z_from = np.where(np.isnan(self.z), z_nom, self.z)
+        self.landing_z = (z_from, np.full(6, self.z_stance))
+
+    def apply(self, p: np.ndarray, dp_dt: np.ndarray, waiting: bool) -> None:
+        """Overwrite the nominal targets (in place) before the rise: landing feet off the
+        nominal sink, and no motion of the others while the clock waits."""
+        if waiting:
+            dp_dt[:] = 0.0
+        for leg in self.landing:
+            if not np.isnan(self.z[leg]):
+                p[leg, 2] = self.z[leg]
+                dp_dt[leg, 2] = -self.speed[leg]
+
+
 # -------------------------------------------------------------------- the system
 
 @dataclasses.dataclass
@@ -320,14 +429,16 @@ class _GaitState:
     last_path_id: int = -1
     settle_cycles: int = 0           # neutralising half cycles still owed after stopping
     raised: bool = False             # a tripod hovers shift_height up after its handover
-    lift_from: float = -1.0          # shift phase at which the stance tripod began to rise (-1: not yet)
     half_cycles: int = 0
+    hold_ticks: int = 0              # ticks the weight shift waited for landing feet to reach down
+    handover: Handover | None = None  # the contact-gated landing of this half cycle's shift
 
     def __deepcopy__(self, memo):
         # Drake clones abstract state every update; the half cycle is immutable and the follower
-        # is small, so a shallow copy with its own follower is enough.
+        # is small, so a shallow copy with its own follower and handover is enough.
         new = dataclasses.replace(self)
         new.follower = dataclasses.replace(self.follower)
+        new.handover = self.handover.copy() if self.handover is not None else None
         return new
 
 
@@ -376,7 +487,9 @@ class TripodGaitController(LeafSystem):
     def _next_half_cycle(self, gs: "_GaitState", pose) -> bool:
         """Choose what follows a finished half cycle; False means stand still."""
         cfg = self.config
-        p_now = self.core.end_of(gs.half_cycle)
+        p_now = self.core.end_of(gs.half_cycle, self._landing_z(gs))
+        gs.handover = None
+        gs.hold_ticks = 0
         step, turn = next_step(gs.follower, pose, cfg)
         moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4
         if moving:
@@ -387,7 +500,6 @@ class TripodGaitController(LeafSystem):
             gs.swing_tripod = 1 - gs.swing_tripod
             gs.half_cycle = self.core.plan(gs.swing_tripod, p_now, step, turn)
             gs.tick = 0
-            gs.lift_from = -1.0
             gs.raised = cfg.shift_height > 0
         elif gs.raised:
             # The tripod that took over the load last is stance; the other one still hovers
@@ -400,6 +512,10 @@ class TripodGaitController(LeafSystem):
         gs.half_cycles += 1
         return True
 
+    @staticmethod
+    def _landing_z(gs: "_GaitState"):
+        return gs.handover.landing_z if gs.handover is not None else None
+
     def _Update(self, context, state):
         cfg = self.config
         gs: _GaitState = state.get_mutable_abstract_state(int(self._state)).get_value()
@@ -408,7 +524,7 @@ class TripodGaitController(LeafSystem):
             gs.follower = Follower(path, 0, False)
             gs.last_path_id = path.id
         standing = False
-        if gs.tick >= cfg.half_cycle_ticks:
+        if gs.tick - gs.hold_ticks >= cfg.half_cycle_ticks:
             if context.get_time() + 1e-9 < cfg.start_delay:
                 standing = True
             else:
@@ -416,28 +532,37 @@ class TripodGaitController(LeafSystem):
         xd = state.get_mutable_discrete_state(self._xd).get_mutable_value()
         plan = gs.half_cycle
         if standing:
-            q, _ = self.core.joints(self.core.end_of(plan), np.zeros((6, 3)))
+            q, _ = self.core.joints(self.core.end_of(plan, self._landing_z(gs)), np.zeros((6, 3)))
             xd[:36] = np.concatenate([q, np.zeros(d.NUM_JOINTS)])
             xd[36:42] = 0.0
             xd[42:44] = [0.0, -1.0]
         else:
-            tau = gs.tick * cfg.dt
+            tick = gs.tick - gs.hold_ticks  # the half cycle's own clock stops while it waits
+            tau = tick * cfg.dt
             t_swing = cfg.swing_points * cfg.dt
-            if (gs.lift_from < 0 and tau >= t_swing and plan.handover and self._contact.HasValue(context)
-                    and cfg.double_support > 0):
-                u = (tau - t_swing) / cfg.double_support
-                landed = all(self._contact.Eval(context)[leg] > 0.5 for leg in d.TRIPODS[plan.swing_tripod])
-                if landed or u >= cfg.lift_wait:
-                    gs.lift_from = min(u, cfg.lift_wait)
-            lift_from = gs.lift_from if gs.lift_from >= 0 else (1.0 if self._contact.HasValue(context) and tau >= t_swing else 0.0)
-            p, dp = self.core.targets(plan, tau, lift_from if self._contact.HasValue(context) else 0.0)
+            gated = plan.handover and self._contact.HasValue(context) and cfg.double_support > 0
+            if gated and tau >= 0.5 * t_swing:
+                if gs.handover is None:
+                    gs.handover = Handover(cfg, d.TRIPODS[plan.swing_tripod], self.core.neutral[0, 2])
+                ho = gs.handover
+                if ho.lift_from < 0:
+                    p, dp = self.core.targets(plan, tau, 1.0)       # nominal sink, no rise yet
+                    waiting = ho.step((tau - t_swing) / cfg.double_support, self._contact.Eval(context),
+                                      p[:, 2], dp[:, 2])
+                    if ho.lift_from < 0:
+                        ho.apply(p, dp, waiting)
+                        gs.hold_ticks += waiting   # the half cycle's clock waits
+                if ho.lift_from >= 0:
+                    p, dp = self.core.targets(plan, tau, ho.lift_from, ho.landing_z)
+            else:
+                p, dp = self.core.targets(plan, tau)
             q, v = self.core.joints(p, dp)
             xd[:36] = np.concatenate([q, v])
             phase = np.zeros(6)
-            if gs.tick < cfg.swing_points and not plan.skip_swing:
+            if tick < cfg.swing_points and not plan.skip_swing:
                 phase[list(d.TRIPODS[plan.swing_tripod])] = 1.0
             xd[36:42] = phase
-            xd[42:44] = [gs.tick / cfg.half_cycle_ticks, plan.swing_tripod]
+            xd[42:44] = [tick / cfg.half_cycle_ticks, plan.swing_tripod]
             gs.tick += 1
         xd[47] = context.get_time()
         f = gs.follower

@@ -34,7 +34,7 @@ class PerceptionConfig:
     odometry: LegOdometryConfig = dataclasses.field(default_factory=LegOdometryConfig)
     observer: ObserverConfig = dataclasses.field(default_factory=ObserverConfig)
     contact: ContactConfig = dataclasses.field(default_factory=lambda: ContactConfig(
-        mode="grf", hysteresis=True, f_on=8.0, f_off=4.0))
+        mode="grf", hysteresis=True, f_on=8.0, f_off=4.0, release_samples=3))
     contact_sensor: ContactSensorConfig = dataclasses.field(default_factory=ContactSensorConfig)
     efsm: EfsmConfig = dataclasses.field(default_factory=EfsmConfig)
     extractor: StiffnessExtractorConfig = dataclasses.field(default_factory=StiffnessExtractorConfig)
@@ -55,8 +55,11 @@ class RunConfig:
                               f"{', '.join(LOCALISATION_SOURCES)}")
         if self.perception.contact.mode not in ("grf", "sensor"):
             raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
-        # The extractor's duration check follows the gait's half cycle (Check 2).
-        self.perception.extractor.half_cycle = self.gait.period / 2 + self.gait.double_support
+        # The extractor's duration check follows the gait's half cycle and its longest wait for
+        # a landing foot (Check 2).
+        g = self.gait
+        self.perception.extractor.half_cycle = g.period / 2 + g.double_support
+        self.perception.extractor.wait_allowance = g.probe_depth / g.probe_speed if g.probe_speed > 0 else 0.0
         return self
 
 

@@ -15,7 +15,10 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
      ``half_cycle``. LND + WAS spans about half a gait cycle (touch-down to the other tripod's
      touch-down). The thesis' half cycle is 1.5 s; the project's gait (``GaitConfig.period``
      1.5 s for the full cycle) has 0.75 s, the default here: set ``half_cycle`` to
-     ``period / 2 + double_support`` of the gait actually run. Limit: 1.5 x 0.75 s = 1.125 s;
+     ``period / 2 + double_support`` of the gait actually run. Limit: 1.5 x 0.75 s = 1.125 s,
+     plus ``wait_allowance``: the pipeline sets it to the longest a weight shift may wait for a
+     landing foot to reach the ground (``GaitConfig.probe_depth / probe_speed``, 1 s), because
+     a stance that outlasted such a wait is still a clean measurement;
    * Check 3, rigid surface: the extension ``max(dz) - min(dz)`` over the sequence is below
      ``rigid_extension`` (4 mm: a foot sinks < 2 mm into floor or planks and centimetres into a
      mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression;
@@ -64,7 +67,7 @@ DEFAULT_SCALE_FILE = MODELS_DIR / "stiffness_scale.yaml"
 
 REJECT_REASONS = {
     "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
-    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle",
+    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle + wait_allowance",
     "non_finite_samples": "the sequence holds NaN or infinite heights or forces",
     "discontinuity": "Check 4: a time gap or a jump in GRF or displacement",
     "short_fit_window": "fewer than min_fit_samples from touch-down to the WAS peak GRF",
@@ -90,6 +93,7 @@ class StiffnessExtractorConfig:
     min_fit_samples: int = 8
     half_cycle: float = 0.75
     max_duration_factor: float = 1.5
+    wait_allowance: float = 0.0     # [s] added to Check 2's limit (set from the gait's waits)
     rigid_extension: float = 0.004
     max_time_gap: float = 0.02
     max_force_jump: float = 40.0
@@ -231,7 +235,7 @@ def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig):
             or int(np.sum(phase == Phase.WAS)) < max(c.min_was_samples, 1)
             or not len(seq.t) == len(seq.z) == len(seq.fz) == len(phase)):
         return "incomplete"
-    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * c.half_cycle:
+    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * c.half_cycle + c.wait_allowance:
         return "excessive_duration"
     if not (np.all(np.isfinite(dz)) and np.all(np.isfinite(seq.fz)) and np.all(np.isfinite(seq.t))):
         return "non_finite_samples"

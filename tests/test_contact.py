@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from tercap_drake.config import load_typed
 from tercap_drake.contact import (ContactConfig, ContactEstimator, ContactSensorConfig,
                                   ContactSensorSim, contact_from_grf, contact_from_sensor,
-                                  estimate_contact, foot_forces_W, sensor_readings)
+                                  estimate_contact, foot_forces_W, release_after, sensor_readings)
 
 
 def _F_B(fz):
@@ -76,6 +76,35 @@ def test_estimator_system_grf_with_hysteresis():
         est.GetInputPort("F_B").FixValue(ctx, _F_B(fz))
         sim.AdvanceTo((k + 1) * period)  # one tick: the update at k * period reads fz
         assert out.Eval(ctx).tolist() == expected
+
+
+def test_release_after_n_samples_without_contact():
+    prev, misses = np.array([1, 1, 0, 1], bool), np.zeros(4)
+    raw = np.array([0, 1, 0, 0], bool)
+    c, misses = release_after(raw, prev, misses, 3)
+    assert c.tolist() == [True, True, False, True] and misses.tolist() == [1, 0, 0, 1]
+    c, misses = release_after(np.array([0, 1, 0, 1], bool), c, misses, 3)   # leg 3 back: reset
+    assert c.tolist() == [True, True, False, True] and misses.tolist() == [2, 0, 0, 0]
+    c, misses = release_after(np.zeros(4, bool), c, misses, 3)
+    assert c.tolist() == [False, True, False, True] and misses.tolist() == [0, 1, 0, 1]
+    c1, _ = release_after(raw, prev, np.zeros(4), 1)                       # n = 1: no debounce
+    assert c1.tolist() == raw.tolist()
+    with pytest.raises(ValueError, match="release_samples"):
+        ContactConfig(release_samples=0).validate()
+
+
+def test_estimator_system_keeps_contact_through_a_one_tick_dip():
+    est = ContactEstimator(ContactConfig(hysteresis=True, f_on=8.0, f_off=4.0, release_samples=3))
+    ctx = est.CreateDefaultContext()
+    est.GetInputPort("F_B").FixValue(ctx, _F_B([0.0] * 6))
+    sim = Simulator(est, ctx)
+    sim.Initialize()
+    period, seen = 1.0 / est.config.rate_hz, []
+    for k, f in enumerate([10, 2, 9, 2, 2, 2, 9]):   # a dip of one tick, then three
+        est.GetInputPort("F_B").FixValue(ctx, _F_B([f] * 6))
+        sim.AdvanceTo((k + 1) * period)
+        seen.append(est.GetOutputPort("contact").Eval(ctx)[0])
+    assert seen == [1, 1, 1, 1, 1, 0, 1]
 
 
 def test_estimator_system_sensor_mode():

@@ -11,8 +11,8 @@ from pydrake.systems.analysis import Simulator
 from tercap_drake import daisy as d
 from tercap_drake import paths
 from tercap_drake import scenario as scn
-from tercap_drake.gait import (Follower, GaitConfig, TripodGait, TripodGaitController, cycloid,
-                               limit_angle, next_step)
+from tercap_drake.gait import (Follower, GaitConfig, Handover, TripodGait, TripodGaitController,
+                               cycloid, limit_angle, next_step)
 from tercap_drake.messages import Path
 from tercap_drake.run_config import RunConfig
 from tercap_drake.walking import run_walk
@@ -79,14 +79,22 @@ def test_follower_steps_toward_nodes_and_passes_intermediate_ones():
     assert f.done
 
 
-def test_leaf_system_alternates_tripods_and_outputs_joint_targets():
+def _controller(contact=None, path_id=5):
+    """A gait controller walking toward x = 2 m from a fixed pose; ``contact`` fixes B."""
     cfg = GaitConfig(start_delay=0.0)
     ctrl = TripodGaitController(cfg)
     sim = Simulator(ctrl)
     ctx = sim.get_mutable_context()
-    ctrl.GetInputPort("path").FixValue(ctx, Path.from_array([[0, 0, 0], [2.0, 0, 0]], id=5))
+    ctrl.GetInputPort("path").FixValue(ctx, Path.from_array([[0, 0, 0], [2.0, 0, 0]], id=path_id))
     ctrl.GetInputPort("X_MB").FixValue(ctx, RigidTransform())
+    if contact is not None:
+        ctrl.GetInputPort("contact").FixValue(ctx, contact)
     sim.Initialize()
+    return cfg, ctrl, sim, ctx
+
+
+def test_leaf_system_alternates_tripods_and_outputs_joint_targets():
+    cfg, ctrl, sim, ctx = _controller()
     swinging = []
     for t in np.arange(0.1, 3.0, 0.1):
         sim.AdvanceTo(t)
@@ -99,6 +107,88 @@ def test_leaf_system_alternates_tripods_and_outputs_joint_targets():
     assert swinging[0] == d.TRIPODS[0] and () in swinging and d.TRIPODS[1] in swinging
     assert swinging.index(()) < swinging.index(d.TRIPODS[1])
     assert ctrl.GetOutputPort("path_progress").Eval(ctx)[0] == 5
+
+
+def test_handover_stops_each_foot_on_its_own_ground():
+    # A synthetic ground under the landing tripod 0: leg 0's ground 2 cm higher than the sink's
+    # end, leg 3's exactly there, leg 4's 3 cm lower. A foot reads contact once it is at or
+    # below its ground; the nominal sink is the controller's own (TripodGait.targets).
+    cfg = GaitConfig()
+    core = TripodGait(cfg)
+    plan = core.plan(0, core.neutral, [0.1, 0.0], 0.0)
+    z_stance = core.neutral[0, 2]
+    ground = np.full(6, -1.0)
+    ground[[0, 3, 4]] = z_stance + np.array([0.02, 0.0, -0.03])
+    ho = Handover(cfg, d.TRIPODS[0], z_stance)
+    t_swing = cfg.swing_points * cfg.dt
+    tick, waited, z_cmd = 0, 0, None
+    while ho.lift_from < 0:
+        tau = t_swing + (tick - waited) * cfg.dt
+        p, dp = core.targets(plan, tau, 1.0)
+        z_now = p[:, 2] if z_cmd is None else z_cmd
+        B = (z_now <= ground + 1e-12).astype(float)
+        waiting = ho.step((tau - t_swing) / cfg.double_support, B, p[:, 2], dp[:, 2])
+        if ho.lift_from < 0:
+            ho.apply(p, dp, waiting)
+        z_cmd, waited, tick = p[:, 2].copy(), waited + waiting, tick + 1
+        assert tick < 2000
+    z_from, z_to = ho.landing_z
+    legs = [0, 3, 4]
+    # each foot came to rest within a few tenths of a millimetre below its ground (it slows
+    # over probe_stop after touching) ...
+    assert np.all(z_from[legs] <= ground[legs] + 1e-12)
+    assert np.all(z_from[legs] > ground[legs] - 0.6 * cfg.probe_speed * cfg.probe_stop - 1e-3)
+    # ... the clock waited while leg 4 reached 3 cm + the rest of the sink ...
+    assert waited * cfg.dt == pytest.approx(0.03 / cfg.probe_speed + 0.01 / cfg.probe_speed, abs=0.08)
+    # ... and from there the feet go to the stance height while the other tripod rises
+    np.testing.assert_allclose(z_to[legs], z_stance, atol=1e-12)
+    end = core.end_of(plan, ho.landing_z)
+    np.testing.assert_allclose(end[legs, 2], z_to[legs], atol=1e-12)
+    np.testing.assert_allclose(end[[1, 2, 5], 2], z_stance + cfg.lift_height)
+
+
+def _feet(ctrl, ctx):
+    return d.foot_positions(ctrl.GetOutputPort("desired_state").Eval(ctx)[:18])
+
+
+def test_weight_shift_waits_until_every_landing_foot_is_down():
+    # Tripod 0 swings first. While its feet read no contact, the shift stops at lift_wait: the
+    # stance tripod keeps the body, the landing feet reach further down at probe_speed.
+    contact = np.ones(6)
+    contact[list(d.TRIPODS[0])] = 0.0
+    cfg, ctrl, sim, ctx = _controller(contact)
+    t_wait = cfg.swing_points * cfg.dt + cfg.lift_wait * cfg.double_support
+    sim.AdvanceTo(t_wait + 0.05)
+    progress, z0 = ctrl.GetOutputPort("gait_progress").Eval(ctx)[0], _feet(ctrl, ctx)[:, 2]
+    sim.AdvanceTo(t_wait + 0.25)
+    progress1, z1 = ctrl.GetOutputPort("gait_progress").Eval(ctx)[0], _feet(ctrl, ctx)[:, 2]
+    assert progress1 == progress                       # the half cycle's clock waits
+    landing, stance = list(d.TRIPODS[0]), list(d.TRIPODS[1])
+    np.testing.assert_allclose(z1[landing] - z0[landing], -cfg.probe_speed * 0.2, atol=2e-3)
+    np.testing.assert_allclose(z1[stance], ctrl.core.neutral[0, 2], atol=1e-9)  # not rising
+    # Contact arrives: the feet slow to a stop, the stance tripod rises, the next half cycle
+    # (tripod 1 swinging) follows after the rest of the shift.
+    ctrl.GetInputPort("contact").FixValue(ctx, np.ones(6))
+    sim.AdvanceTo(t_wait + 0.25 + cfg.probe_stop + (1 - cfg.lift_wait) * cfg.double_support - 0.01)
+    z2 = _feet(ctrl, ctx)[:, 2]
+    assert np.all(z2[stance] > ctrl.core.neutral[0, 2] + 0.9 * cfg.lift_height)
+    assert np.all(z2[landing] < z1[landing] + 0.01)
+    sim.AdvanceTo(sim.get_context().get_time() + 0.1)
+    assert tuple(np.flatnonzero(ctrl.GetOutputPort("gait_phase").Eval(ctx))) == d.TRIPODS[1]
+
+
+def test_a_foot_over_a_hole_reaches_probe_depth_and_the_shift_goes_on():
+    contact = np.ones(6)
+    contact[0] = 0.0                     # leg 0 never finds ground
+    cfg, ctrl, sim, ctx = _controller(contact)
+    t_wait = cfg.swing_points * cfg.dt + cfg.lift_wait * cfg.double_support
+    sim.AdvanceTo(t_wait + cfg.probe_depth / cfg.probe_speed + 0.01)
+    z = _feet(ctrl, ctx)[:, 2]
+    plan = ctrl.core.plan(0, ctrl.core.neutral, [0.1, 0.0], 0.0)
+    z_sink = ctrl.core.targets(plan, t_wait, 1.0)[0][0, 2]   # where the sink is at lift_wait
+    assert z[0] == pytest.approx(z_sink - cfg.probe_depth, abs=1.5e-3)
+    sim.AdvanceTo(t_wait + cfg.probe_depth / cfg.probe_speed + (1 - cfg.lift_wait) * cfg.double_support + 0.2)
+    assert tuple(np.flatnonzero(ctrl.GetOutputPort("gait_phase").Eval(ctx))) == d.TRIPODS[1]
 
 
 # ---------------------------------------------------------------- closed loop (physics)

@@ -11,6 +11,7 @@ from tercap_drake import stiffness
 from tercap_drake.config import ConfigError, load_typed
 from tercap_drake.efsm import EndEffectorStateMachine
 from tercap_drake.messages import FootfallSequence, Phase, frozen_array, newer_than
+from tercap_drake.run_config import RunConfig
 from tercap_drake.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor,
                                     StiffnessExtractorConfig, displacement, extract, fit_stiffness,
                                     fit_window, load_stiffness_scale, resolve_stiffness_scale,
@@ -95,6 +96,17 @@ def test_check2_excessive_duration():
     project_gait = StiffnessExtractorConfig(scale_file="")  # 0.75 s half cycles: limit 1.125 s
     assert extract(seq, project_gait).reject_reason == "excessive_duration"
     assert extract(spring_sequence(n_lnd=25, n_was=225), project_gait).accepted  # 1.0 s
+    # A gait that may wait for a landing foot extends the limit by that wait (1.125 + 0.5 s)
+    waits = StiffnessExtractorConfig(scale_file="", wait_allowance=0.5)
+    assert extract(seq, waits).accepted
+    assert extract(spring_sequence(n_was=400, peak_at=300), waits).reject_reason == "excessive_duration"
+
+
+def test_the_pipeline_config_derives_check2_from_the_gait():
+    cfg = RunConfig().validate()
+    g, x = cfg.gait, cfg.perception.extractor
+    assert x.half_cycle == g.period / 2 + g.double_support
+    assert x.wait_allowance == pytest.approx(g.probe_depth / g.probe_speed)
 
 
 def test_check4_discontinuities():
