@@ -19,11 +19,15 @@ TRUE_CONTACT_N = 1.0  # a foot carrying more than this (Drake's contact force) i
 
 
 def measurement_row(m: FootholdMeasurement, scenario, table) -> dict:
-    material, rigid = scn.truth_at(scenario, m.x, m.y, table) if scenario is not None else ("", "")
+    material, rigid, border = "", "", ""
+    if scenario is not None:
+        material, rigid = scn.truth_at(scenario, m.x, m.y, table)
+        if np.isfinite(m.x) and np.isfinite(m.y):
+            border = scn.truth_on_border(scenario, m.x, m.y, d.FOOT_RADIUS, table)
     return {"time": m.time, "leg": m.leg, "sequence": m.sequence, "x": m.x, "y": m.y, "K": m.K,
             "rse": m.rse, "mse": m.mse, "rho": m.rho, "accepted": m.accepted,
             "reject_reason": m.reject_reason, "truth_material": material, "truth_rigid": rigid,
-            "fit": m.fit}
+            "fit": m.fit, "truth_border": border}
 
 
 @dataclasses.dataclass
@@ -104,10 +108,11 @@ class FootfallLog:
                 hit += 1
         return hit / len(stances)
 
-    def classification_accuracy(self) -> float:
-        """Rigid vs deformable over accepted footfalls, against the scenario's ground truth
-        (rigid: rho = 0 by Check 3, or a stiffness score below 0.5)."""
-        acc = [r for r in self.rows if r["accepted"]]
+    def classification_accuracy(self, interior: bool = False) -> float:
+        """Rigid vs deformable over accepted footfalls, against the scenario's ground truth at
+        the footfall (rigid: rho = 0 by Check 3, or a stiffness score below 0.5). ``interior``:
+        only footfalls whose foot disk lies on one kind of ground (``truth_border`` false)."""
+        acc = [r for r in self.rows if r["accepted"] and not (interior and r["truth_border"] is True)]
         if not acc:
             return float("nan")
         right = sum((r["rho"] < 0.5) == bool(r["truth_rigid"]) for r in acc)
@@ -121,5 +126,7 @@ class FootfallLog:
                 reasons[r["reject_reason"]] = reasons.get(r["reject_reason"], 0) + 1
         return {"footfalls": len(self.rows), "accepted": len(acc),
                 "classification_accuracy": self.classification_accuracy(),
+                "classification_accuracy_interior": self.classification_accuracy(interior=True),
+                "border_footfalls": sum(r["truth_border"] is True for r in acc),
                 "efsm_complete_fraction": self.efsm_complete_fraction(after),
                 "rejected_by": reasons}

@@ -15,7 +15,7 @@ from typing import Any, Iterable
 import numpy as np
 
 FOOTFALL_COLUMNS = ["time", "leg", "sequence", "x", "y", "K", "rse", "mse", "rho", "accepted",
-                    "reject_reason", "truth_material", "truth_rigid", "fit"]
+                    "reject_reason", "truth_material", "truth_rigid", "fit", "truth_border"]
 
 
 class CsvRecorder:

@@ -342,6 +342,17 @@ def truth_at(sc: Scenario, x: float, y: float, table: dict[str, Material] | None
     return m, bool(table[m].rigid or buried_at(sc, x, y) >= 0)
 
 
+def truth_on_border(sc: Scenario, x: float, y: float, radius: float,
+                    table: dict[str, Material] | None = None, points: int = 8) -> bool:
+    """Whether ground of both kinds (stiff and not, as in :func:`truth_at`) lies within
+    ``radius`` of (x, y): a foot there stands on a border, where either reading is right."""
+    table = table or resolve_materials(sc)
+    a = np.linspace(0.0, 2.0 * np.pi, points, endpoint=False)
+    kinds = {truth_at(sc, x + radius * np.cos(t), y + radius * np.sin(t), table)[1] for t in a}
+    kinds.add(truth_at(sc, x, y, table)[1])
+    return len(kinds) > 1
+
+
 def ground_truth(sc: Scenario) -> GroundTruth:
     grid = map_grid(sc)
     table = resolve_materials(sc)

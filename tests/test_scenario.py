@@ -92,3 +92,13 @@ buried:
     r, c = gt.grid.index_of((2.0, 2.0))
     assert not gt.stiff[r, c] and gt.material[r, c] == "mattress"
     assert gt.stiff.sum() > 0
+
+
+def test_a_foot_disk_over_a_plank_edge_is_on_a_border():
+    sc = scn.load_scenario("mixed_terrain")   # plank centred (3.5, 1.0), 1.2 m x 0.3 m
+    r = 0.025
+    assert not scn.truth_on_border(sc, 3.5, 1.0, r)              # plank middle
+    assert not scn.truth_on_border(sc, 3.5, 1.15 + 1.01 * r, r)  # mattress just clear of it
+    assert scn.truth_on_border(sc, 3.5, 1.15 + 0.5 * r, r)       # centre on mattress, disk on plank
+    assert scn.truth_on_border(sc, 3.5, 1.15 - 0.5 * r, r)
+    assert scn.truth_at(sc, 3.5, 1.15 + 0.5 * r)[1] is False

@@ -35,10 +35,10 @@ def run(args) -> int:
     keys = ("sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "mean_speed_mps",
             "final_position_error_m", "final_heading_error_rad", "max_heading_error_rad",
             "min_body_height_m", "fell", "footfalls", "accepted", "classification_accuracy",
-            "efsm_complete_fraction", "odometry_drift_m")
+            "classification_accuracy_interior", "efsm_complete_fraction", "odometry_drift_m")
     for k in keys:
         v = metrics.get(k)
-        print(f"  {k:26s} {v:.4f}" if isinstance(v, float) else f"  {k:26s} {v}")
+        print(f"  {k:32s} {v:.4f}" if isinstance(v, float) else f"  {k:32s} {v}")
     print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\n"
           f"footfalls: {out / 'footfalls.csv'}\ntop view: {out / 'top_view.png'}\n"
           f"footfall map: {out / 'footfalls.png'}")
