@@ -18,10 +18,14 @@ the real follower ``gait.next_step`` and ``TripodGait.touchdown_targets``, perfe
 each fantasised as an observation (mock value k = 1.0; values do not enter the covariance) of
 its own leg's GP, and ``Tr_w`` is the weighted sum over the grid of the map's combined std^2
 after them, combined across legs exactly as :meth:`gp_map.StiffnessGpMap.layers` does (BCM or
-equal). Objective ``"cmaes"`` (thesis) weights every cell by 1; ``"adaptive"`` by
-``max(floor, Phi((threshold - mean) / std))``, the chance that the cell is stiffer than the
-majority terrain, so the budget goes where anomalies may be (tmplanner's interest threshold;
-thesis 8.2). The penalty is smooth and is 1 up to B (pycma stops on flat fitness); nodes are
+equal). Objective ``"cmaes"`` (thesis) weights every cell by 1; ``"adaptive"`` (tmplanner's
+interest threshold; thesis 8.2) by how ambiguous the cell's call "stiffer than the majority
+terrain" still is, ``max(floor, 2 min(P, 1 - P))`` with ``P = Phi((threshold - mean) / std)``
+(or by P itself, ``adaptive_weight: stiff``; :func:`planner_objective.cell_weights`), so the
+budget goes where anomalies may be and where the map of what was found is still unsure (on 40
+development arenas, not those of the study, the level-set weight beat P: docs/commands/sweep.md).
+The weights are made once per replan from the snapshot; the objective's cost does not change.
+The penalty is smooth and is 1 up to B (pycma stops on flat fitness); nodes are
 clipped into the arena's body margin, and ``e`` (the summed squared distance they were moved
 by) keeps the fitness graded where clipping would make it flat.
 
@@ -44,8 +48,8 @@ from tercap_drake.gait import GaitConfig
 from tercap_drake.gp_map import GpMapConfig
 from tercap_drake.messages import StiffnessMap
 # The kinematic walk and the objective live in their own modules; re-exported here.
-from tercap_drake.planner_objective import (LocalTrace, cell_weights, combine_var,  # noqa: F401
-                                            map_layers_var, naive_trace)
+from tercap_drake.planner_objective import (ADAPTIVE_WEIGHTS, LocalTrace, cell_weights,  # noqa: F401
+                                            combine_var, map_layers_var, naive_trace)
 from tercap_drake.planner_walk import Footholds, KinematicGait, WalkState, follow_fast  # noqa: F401
 
 OBJECTIVES = ("cmaes", "adaptive")
@@ -69,12 +73,16 @@ class PlannerConfig:
     distance_budget: float = 0.0     # total distance to walk [m]; 0: until P_g ends
     adaptive_threshold: float = 0.5  # rho below this counts as stiffer than the majority
     adaptive_floor: float = 0.05     # smallest cell weight of the adaptive objective
+    adaptive_weight: str = "level_set"  # "level_set": 2 min(P, 1 - P) | "stiff": P (cell_weights)
+    adaptive_explore: float = 0.0    # share of the distance budget over which the weights ramp in
     cell_tol: float = 1e-2           # cells where the prior kernel is below this are skipped
     obs_tol: float = 1e-4            # observations with kriging weight below this are skipped
 
     def validate(self) -> "PlannerConfig":
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if self.adaptive_weight not in ADAPTIVE_WEIGHTS:
+            raise ValueError(f"adaptive_weight must be one of {ADAPTIVE_WEIGHTS}, got {self.adaptive_weight!r}")
         if self.seed <= 0:
             raise ValueError("seed must be a positive integer (pycma treats 0 as time-based)")
         if min(self.budget, self.horizon, self.iterations, self.population, self.nodes) <= 0:
@@ -199,9 +207,10 @@ class LocalPlanner:
         return tr * budget_penalty(length, budget, w) * (1.0 + w * out / (budget * budget)), tr
 
     def plan(self, smap: StiffnessMap, state: WalkState, end, budget: float | None = None,
-             seed: int | None = None, history: list | None = None) -> LocalPlan:
+             seed: int | None = None, history: list | None = None, progress: float = 1.0) -> LocalPlan:
         """Optimise the local path. ``history``, if given, receives one (iteration, candidate
-        node arrays (P, N, 3), fitness (P,)) per CMA-ES generation (for figures like Fig 32)."""
+        node arrays (P, N, 3), fitness (P,)) per CMA-ES generation (for figures like Fig 32).
+        ``progress`` (share of the distance budget walked) feeds the adaptive weights' ramp."""
         import cma
         from threadpoolctl import threadpool_limits
         cfg = self.cfg
@@ -211,7 +220,7 @@ class LocalPlanner:
         box = (min(start[0], end[0]) - reach, max(start[0], end[0]) + reach,
                min(start[1], end[1]) - reach, max(start[1], end[1]) + reach)
         with threadpool_limits(1):
-            obj = LocalTrace(smap, self.gp, box, cell_weights(smap, cfg), cfg.cell_tol, cfg.obs_tol)
+            obj = LocalTrace(smap, self.gp, box, cell_weights(smap, cfg, progress), cfg.cell_tol, cfg.obs_tol)
 
             def evaluate(X):
                 return self.fitness(obj, np.asarray(X), state, end, B)
@@ -268,7 +277,8 @@ class CmaesPlanner:
         adv = min(cfg.horizon, B, self.total - self.progress)
         end = point_at(self.global_path, self.progress + adv)
         state = WalkState(tuple(float(v) for v in pose), self.swing_tripod)
-        self.last = self.local.plan(smap, state, end, B, seed=cfg.seed + self.replans)
+        progress = walked / cfg.distance_budget if cfg.distance_budget > 0 else self.progress / self.total
+        self.last = self.local.plan(smap, state, end, B, seed=cfg.seed + self.replans, progress=progress)
         nodes = cut_at(self.last.nodes, left)
         self.progress += adv
         self.replans += 1

@@ -35,14 +35,41 @@ def _kern(A: np.ndarray, B: np.ndarray, ls: float, nu: float) -> np.ndarray:
     return _matern(np.sqrt(d2) / ls, nu)
 
 
-def cell_weights(smap: StiffnessMap, cfg) -> np.ndarray | None:
-    """Per-cell weights of the objective: None (all 1) for "cmaes"; for "adaptive" the chance
-    that the cell's rho is below the threshold, floored so unexplored cells still count."""
+ADAPTIVE_WEIGHTS = ("level_set", "stiff")
+
+
+def cell_weights(smap: StiffnessMap, cfg, progress: float = 1.0) -> np.ndarray | None:
+    """Per-cell weights of the objective (made once per replan): None (all 1) for "cmaes".
+
+    For "adaptive" (the issue's adaptive variant; tmplanner's interest threshold, thesis 8.2's
+    objective that knows what it looks for), with P = Phi((threshold - mean) / std) the chance
+    that a cell's rho is below ``adaptive_threshold``, i.e. stiffer than the majority terrain:
+
+    * ``adaptive_weight = "level_set"`` (default): ``max(floor, 2 min(P, 1 - P))``, the
+      ambiguity of the cell's class (level-set estimation). 1 where it is a coin toss (the rims
+      of what was found, half-measured candidates), 0.62 on unexplored cells (prior mean 1,
+      std 1: P = 0.31), the floor where the map is already sure, soft or stiff. The budget goes
+      to where the stiff/soft call can still change, and not to the inside of a plate already
+      mapped, which a weight of P would keep asking for;
+    * ``"stiff"``: ``max(floor, P)``, the chance itself (cells sure to be stiff weigh most).
+
+    ``adaptive_explore`` > 0 ramps the weights in from 1 (the thesis' objective) over the first
+    ``adaptive_explore`` of the distance budget (``progress``: the share walked): explore first,
+    exploit later."""
     if cfg.objective != "adaptive":
         return None
     std = np.maximum(np.asarray(smap.std, float), 1e-9)
-    return np.maximum(ndtr((cfg.adaptive_threshold - np.asarray(smap.mean, float)) / std),
-                      cfg.adaptive_floor)
+    P = ndtr((cfg.adaptive_threshold - np.asarray(smap.mean, float)) / std)
+    if cfg.adaptive_weight == "level_set":
+        w = np.maximum(2.0 * np.minimum(P, 1.0 - P), cfg.adaptive_floor)
+    elif cfg.adaptive_weight == "stiff":
+        w = np.maximum(P, cfg.adaptive_floor)
+    else:
+        raise ValueError(f"adaptive_weight must be one of {ADAPTIVE_WEIGHTS}, got {cfg.adaptive_weight!r}")
+    if cfg.adaptive_explore > 0:
+        a = min(1.0, max(0.0, progress / cfg.adaptive_explore))
+        w = (1.0 - a) + a * w
+    return w
 
 
 def combine_var(var: np.ndarray, v0, gp: GpMapConfig) -> np.ndarray:

@@ -71,6 +71,31 @@ def test_trace_without_observations_and_batch_consistency():
     assert lt.trace0 == pytest.approx(44 * 44)
 
 
+def test_adaptive_weights_level_set_stiff_and_ramp():
+    """The adaptive objective's cell weights: the ambiguity 2 min(P, 1 - P) of "stiffer than the
+    majority" (level set), P itself ("stiff"), the floor, and the explore-first ramp."""
+    from scipy.stats import norm
+    from tercap_drake.messages import StiffnessMap
+    mean = np.array([[1.0, 0.5, 0.98, 0.02, 0.7]])   # unexplored, coin toss, sure soft, sure stiff, candidate
+    std = np.array([[1.0, 0.3, 0.05, 0.05, 0.4]])
+    snap = StiffnessMap(x=np.arange(5.0), y=np.zeros(1), mean=mean, std=std, leg_mean=np.tile(mean, (6, 1, 1)),
+                        leg_std=np.tile(std, (6, 1, 1)), n_obs=0)
+    P = norm.cdf((0.5 - mean) / std)[0]
+    assert cell_weights(snap, PlannerConfig()) is None  # the thesis' objective: all cells 1
+    lvl = cell_weights(snap, PlannerConfig(objective="adaptive"))[0]
+    assert lvl == pytest.approx(np.maximum(2 * np.minimum(P, 1 - P), 0.05))
+    assert lvl[1] == pytest.approx(1.0) and lvl[0] == pytest.approx(2 * norm.cdf(-0.5))
+    assert lvl[2] == lvl[3] == 0.05 and lvl[2] < lvl[4] < lvl[1]  # sure either way: the floor
+    stiff = cell_weights(snap, PlannerConfig(objective="adaptive", adaptive_weight="stiff", adaptive_floor=0.1))[0]
+    assert stiff == pytest.approx(np.maximum(P, 0.1)) and stiff[3] == pytest.approx(1.0) and stiff[2] == 0.1
+    ramp = PlannerConfig(objective="adaptive", adaptive_explore=0.5)
+    assert np.all(cell_weights(snap, ramp, progress=0.0) == 1.0)
+    assert cell_weights(snap, ramp, progress=0.25) == pytest.approx(0.5 + 0.5 * lvl[None])
+    assert cell_weights(snap, ramp, progress=0.8) == pytest.approx(lvl[None])
+    with pytest.raises(ValueError):
+        PlannerConfig(objective="adaptive", adaptive_weight="nope").validate()
+
+
 def test_budget_penalty_is_smooth_and_only_beyond_budget():
     B, w = 1.5, 20.0
     L = np.linspace(0.0, 3.0, 3001)
