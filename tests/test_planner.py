@@ -199,6 +199,24 @@ def test_lanes_and_cut():
     assert polyline_length(cut) == pytest.approx(5.0)
 
 
+def test_cmaes_planner_tells_the_local_planner_how_much_budget_is_walked():
+    from tercap_drake.mapper import prior_map
+    from tercap_drake.planner import CmaesPlanner, LocalPlan
+    sc = scn.load_scenario("majority_mattress")
+    seen = []
+    planner = CmaesPlanner(PlannerConfig(objective="adaptive", distance_budget=10.0), sc.arena.size, (0.6, 0.6, 0.0))
+
+    def plan(smap, state, end, budget=None, seed=None, history=None, progress=1.0):
+        seen.append(progress)
+        nodes = np.array([state.pose, end])
+        return LocalPlan(nodes, 0.0, 0.0, 1, 1)
+    planner.local.plan = plan
+    snap = prior_map(GpMapConfig(), scn.map_grid(sc))
+    planner.next_path(snap, (0.6, 0.6, 0.0), 0.0)
+    planner.next_path(snap, (1.4, 0.6, 0.0), 2.5)
+    assert seen == [0.0, 0.25]
+
+
 def _system(kind, **planner):
     sc = scn.load_scenario("majority_mattress")
     cfg = PlannerSystemConfig(kind=kind, planner=PlannerConfig(iterations=3, **planner),

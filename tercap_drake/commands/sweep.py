@@ -81,7 +81,8 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def plot(rows: list[dict], path: pathlib.Path) -> None:
-    """Median and IQR band of recall and RMSE against the distance walked, per planner."""
+    """Median and IQR band of recall and RMSE against the distance walked, per planner, and the
+    mean as a dashed line (recall is quantised per arena: medians of similar planners tie)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -91,15 +92,17 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
         sel = [r for r in rows if r["planner"] == p]
         marks = sorted({round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) for r in sel})
         for ax, metric in zip(axes, ("recall", "rmse")):
-            med, lo, hi, dist = [], [], [], []
+            med, lo, hi, dist, mean = [], [], [], [], []
             for m in marks:
                 pts = [r for r in sel if round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) == m]
                 v = np.array([float(r[metric]) for r in pts])
                 med.append(np.median(v))
+                mean.append(np.mean(v))
                 lo.append(np.percentile(v, 25))
                 hi.append(np.percentile(v, 75))
                 dist.append(np.median([float(r["distance_m"]) for r in pts]))
-            line, = ax.plot(dist, med, marker="o", ms=3, label=p)
+            line, = ax.plot(dist, med, marker="o", ms=3, label=f"{p} median")
+            ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{p} mean")
             ax.fill_between(dist, lo, hi, color=line.get_color(), alpha=0.2)
     axes[0].set_ylabel("recall of buried objects [-]")
     axes[1].set_ylabel("map RMSE vs ground truth [rho]")
@@ -108,7 +111,8 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend()
     n = len({(r["arena"], r["seed"]) for r in rows})
-    fig.suptitle(f"Median and IQR band over {n} arena x seed runs per planner (fast measurement model)")
+    fig.suptitle(f"Median (IQR band) and mean (dashed) over {n} arena x seed runs per planner "
+                 "(fast measurement model)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -153,6 +157,11 @@ def run(args) -> int:
     plot(rows, out / "recall_vs_distance.png")
     for p, e in summary["planners"].items():
         print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
-              f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f})  rmse median {e['rmse']['median']:.4f}")
+              f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
+              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})")
+    for k, v in summary.get("paired", {}).items():
+        lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
+        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost}, "
+              f"lower rmse {v['rmse_wins']} of {v['pairs']}")
     print(f"csv: {out / 'sweep.csv'}\nsummary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
     return 0
