@@ -135,8 +135,10 @@ class PipelineDiagram:
         the caller: a fixed path source or a planner)."""
         gait = self.builder.AddNamedSystem("gait", TripodGaitController(config or self.config.gait))
         self.builder.Connect(self.X_MB_port, gait.GetInputPort("X_MB"))
-        if self.contact is not None:  # weight shifts wait for the landing feet (gait.lift_wait)
+        if self.contact is not None:  # weight shifts wait for the landing feet (gait.Handover)
             self.builder.Connect(self.contact.GetOutputPort("contact"), gait.GetInputPort("contact"))
+            if self.observer is not None:
+                self.builder.Connect(self.observer.GetOutputPort("F_B"), gait.GetInputPort("F_B"))
         self.connect_desired_state(gait.GetOutputPort("desired_state"))
         self.gait = gait
         return gait

@@ -27,17 +27,19 @@ This is the EFSM's LND phase (thesis 5.3.5): the stance leg's force grows from t
 full weight acceptance quasi-statically, which is what the stiffness regression wants.
 
 The rise waits for the ground (when the contact estimate B is connected). The EFSM ends a
-stance (WAS -> TKO, Table 4) only at a moment when all six feet are down, and on uneven ground a
-landing foot that keeps sinking after it touched tilts the body off a stance foot. So the
-handover goes leg by leg (:class:`Handover`): a landing foot that reads contact stops sinking
-(it slows to rest within ``probe_stop``: stopping dead on a first light contact rebounds and
-flickers B); a foot still in the air at ``lift_wait`` of the shift - on a flat floor the feet
-reach the ground only at the end of the sink, where a tripod straddles a plank and the mattress
-one foot's ground is centimetres lower - reaches further down at ``probe_speed`` while the
-shift's clock waits, up to ``probe_depth`` (a hole: the shift goes on without it). Once every
-landing foot rests on the ground, the stance tripod rises and the landing feet go from where
-they rest to the stance height, as the nominal sink would. A half cycle that waited is longer
-by the wait, about 0.2 s on a flat floor.
+stance (WAS -> TKO, Table 4) only at a moment when all six feet are down, and with six feet down
+moving one against the others shifts load: a landing foot that keeps sinking after it touched
+tilts the body off a stance foot. So the handover goes leg by leg (:class:`Handover`): a landing
+foot stops sinking once it is down - it reads contact and, with the force estimate F_B
+connected, carries ``touch_force`` (a first light contact rests right at the contact threshold
+and flickers) - slowing to rest within ``probe_stop`` (stopping dead rebounds); a foot still in
+the air at ``lift_wait`` of the shift - on a flat floor the feet reach the ground only at the
+end of the sink, where a tripod straddles a plank and the mattress one foot's ground is
+centimetres lower - reaches further down at ``probe_speed`` while the shift's clock waits, up to
+``probe_depth`` (a hole: the shift goes on without it). Once every landing foot rests on the
+ground, the stance tripod rises and the landing feet go from where they rest to the stance
+height, as the nominal sink would. A half cycle that waited is longer by the wait, about 0.2 s
+on a flat floor.
 
 Swing trajectory. The thesis' eq. 16-19 carry typos (eq. 17 reads ``r (t - cos t)``). We use the
 true cycloid, for phase s in [0, 1]:
@@ -91,6 +93,9 @@ class GaitConfig:
     probe_speed: float = 0.05          # [m/s]
     probe_depth: float = 0.05          # [m]
     probe_stop: float = 0.02           # a reaching foot that touched slows to rest in this time [s]
+    # With the force estimate F_B connected, a landing foot counts as down once it carries this
+    # much (not at the first light contact, which rests right at the contact threshold) [N].
+    touch_force: float = 15.0
 
     @property
     def swing_points(self) -> int:
@@ -364,17 +369,18 @@ class Handover:
             setattr(new, name, getattr(self, name).copy())
         return new
 
-    def step(self, u: float, B, z_nom: np.ndarray, vz_nom: np.ndarray) -> bool:
+    def step(self, u: float, B, z_nom: np.ndarray, vz_nom: np.ndarray, fz=None) -> bool:
         """One tick before the rise, from the second half of the swing on (``u`` < 0 there:
         a foot that meets the ground before its swing ends stops there too, instead of
         pressing on to the end of the cycloid and tipping the body off a stance foot).
         ``z_nom``/``vz_nom``: the landing feet's nominal height and vertical velocity [m/s]
-        (6-vectors). Returns True when the shift's clock must wait."""
+        (6-vectors). ``fz`` (optional, 6): the feet's normal force estimates; a foot then
+        latches only once it carries ``touch_force``. Returns True when the clock must wait."""
         cfg, dt = self.config, self.config.dt
         waiting = u >= cfg.lift_wait
         moving = False
         for leg in self.landing:
-            if leg not in self.down and B[leg] > 0.5:
+            if leg not in self.down and B[leg] > 0.5 and (fz is None or fz[leg] >= cfg.touch_force):
                 self.down.add(leg)
                 if np.isnan(self.z[leg]):   # touched on the nominal sink: carry on from there
                     self.z[leg], self.speed[leg] = z_nom[leg], max(-vz_nom[leg], 0.0)
@@ -400,9 +406,10 @@ class Handover:
         return waiting
 
     def start_rise(self, lift_from: float, z_nom: np.ndarray) -> None:
-        """From here the landing feet go from where they rest to the stance height (like the
-        nominal sink: the body follows the ground under the new stance tripod; keeping the
-        touch heights' differences instead lets the body's tilt wander from step to step)."""
+        """From here the landing feet go from where they rest to the stance height, as the
+        nominal sink would, so the body follows the ground under the new stance tripod.
+        (Keeping their touch heights' differences instead lets the body's tilt wander from
+        step to step; levelling them in the next swing measured no better on mixed terrain.)"""
         self.lift_from = lift_from
         z_from = np.where(np.isnan(self.z), z_nom, self.z)
         self.landing_z = (z_from, np.full(6, self.z_stance))
@@ -443,7 +450,8 @@ class _GaitState:
 
 
 class TripodGaitController(LeafSystem):
-    """Inputs ``path`` (abstract Path) and ``X_MB``; outputs ``desired_state`` (36 = [q_d; v_d]),
+    """Inputs ``path`` (abstract Path) and ``X_MB``, optionally ``contact`` (B, 6) and ``F_B``
+    (18) for the contact-gated handover; outputs ``desired_state`` (36 = [q_d; v_d]),
     ``gait_phase`` (6: 1 swinging, 0 in stance), ``gait_progress`` (2: phase s in the half cycle,
     swinging tripod or -1 when standing) and ``path_progress`` (3: path id, target node index,
     done flag). Runs a periodic update every ``dt``."""
@@ -458,6 +466,8 @@ class TripodGaitController(LeafSystem):
         # weight shift until every foot of the landing tripod is down (or lift_wait has passed),
         # so there is always a moment with six feet down (the EFSM's WAS -> TKO, Table 4).
         self._contact = self.DeclareVectorInputPort("contact", 6)
+        # Optional: the observer's foot forces F_B (18); landing feet then press on to touch_force.
+        self._F_B = self.DeclareVectorInputPort("F_B", 3 * d.NUM_LEGS)
         q0 = self.core.q_neutral
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(d.NUM_JOINTS), np.zeros(6), [0.0, -1.0], [-1.0, 0.0, 1.0], [0.0]]))
         standing = HalfCycle(1, np.zeros(3), 0.0, self.core.neutral, self.core.neutral)
@@ -547,8 +557,9 @@ class TripodGaitController(LeafSystem):
                 ho = gs.handover
                 if ho.lift_from < 0:
                     p, dp = self.core.targets(plan, tau, 1.0)       # nominal sink, no rise yet
+                    fz = self._F_B.Eval(context)[2::3] if self._F_B.HasValue(context) else None
                     waiting = ho.step((tau - t_swing) / cfg.double_support, self._contact.Eval(context),
-                                      p[:, 2], dp[:, 2])
+                                      p[:, 2], dp[:, 2], fz)
                     if ho.lift_from < 0:
                         ho.apply(p, dp, waiting)
                         gs.hold_ticks += waiting   # the half cycle's clock waits

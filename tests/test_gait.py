@@ -79,6 +79,21 @@ def test_follower_steps_toward_nodes_and_passes_intermediate_ones():
     assert f.done
 
 
+def test_with_force_feedback_a_foot_is_down_only_once_it_carries_touch_force():
+    cfg = GaitConfig()
+    ho = Handover(cfg, d.TRIPODS[0], -0.2)
+    B, z, vz = np.ones(6), np.full(6, -0.19), np.full(6, -0.05)
+    fz = np.full(6, cfg.touch_force - 1.0)
+    ho.step(0.1, B, z, vz, fz)           # in contact, but light: it keeps sinking
+    assert not ho.down and np.all(np.isnan(ho.z))
+    fz[[0, 3, 4]] = cfg.touch_force
+    ho.step(0.11, B, z, vz, fz)
+    assert ho.down == {0, 3, 4} and ho.lift_from < 0    # latched, still slowing to rest
+    for k in range(int(cfg.probe_stop / cfg.dt) + 2):
+        ho.step(0.12, B, z, vz, fz)
+    assert ho.lift_from == pytest.approx(0.12)           # at rest: the other tripod rises
+
+
 def _controller(contact=None, path_id=5):
     """A gait controller walking toward x = 2 m from a fixed pose; ``contact`` fixes B."""
     cfg = GaitConfig(start_delay=0.0)
