@@ -397,8 +397,11 @@ class Handover:
             self.z[leg] = max(self.z[leg] - self.speed[leg] * dt, self.z_floor[leg]) \
                 if not np.isnan(self.z_floor[leg]) else self.z[leg] - self.speed[leg] * dt
             moving |= self.speed[leg] > 0.0
-        all_down = all(leg in self.down for leg in self.landing)
-        if not moving and (all_down or waiting) and u >= 0.0:
+        # The rise starts once every landing foot reads contact and none is still reaching or
+        # slowing down (a foot in contact but below touch_force before lift_wait keeps sinking
+        # with the nominal profile; waiting, it reaches on until it carries touch_force).
+        all_contact = all(leg in self.down or B[leg] > 0.5 for leg in self.landing)
+        if not moving and (all_contact or waiting) and u >= 0.0:
             self.start_rise(min(u, cfg.lift_wait), z_nom)
             return False
         if waiting:

@@ -79,19 +79,32 @@ def test_follower_steps_toward_nodes_and_passes_intermediate_ones():
     assert f.done
 
 
-def test_with_force_feedback_a_foot_is_down_only_once_it_carries_touch_force():
+def test_with_force_feedback_a_reaching_foot_presses_on_to_touch_force():
     cfg = GaitConfig()
-    ho = Handover(cfg, d.TRIPODS[0], -0.2)
     B, z, vz = np.ones(6), np.full(6, -0.19), np.full(6, -0.05)
-    fz = np.full(6, cfg.touch_force - 1.0)
-    ho.step(0.1, B, z, vz, fz)           # in contact, but light: it keeps sinking
-    assert not ho.down and np.all(np.isnan(ho.z))
-    fz[[0, 3, 4]] = cfg.touch_force
-    ho.step(0.11, B, z, vz, fz)
-    assert ho.down == {0, 3, 4} and ho.lift_from < 0    # latched, still slowing to rest
-    for k in range(int(cfg.probe_stop / cfg.dt) + 2):
-        ho.step(0.12, B, z, vz, fz)
-    assert ho.lift_from == pytest.approx(0.12)           # at rest: the other tripod rises
+    light = np.full(6, cfg.touch_force - 1.0)
+    # Before lift_wait, contact of every landing foot starts the rise; the feet sink on with
+    # the nominal profile (nothing latched), as a foot that lands early on soft ground should.
+    early = Handover(cfg, d.TRIPODS[0], -0.2)
+    early.step(0.1, B, z, vz, light)
+    assert early.lift_from == pytest.approx(0.1) and not early.down
+    # Waiting at lift_wait, a foot that reads contact but carries less than touch_force reaches
+    # on; once it carries touch_force it latches, slows to rest, and the rise starts.
+    ho = Handover(cfg, d.TRIPODS[0], -0.2)
+    B0 = B.copy()
+    B0[0] = 0.0
+    ho.step(0.3, B0, z, vz, light)
+    assert ho.lift_from < 0
+    for _ in range(5):
+        ho.step(cfg.lift_wait, B, z, vz, light)
+    assert 0 not in ho.down and ho.speed[0] == cfg.probe_speed and ho.lift_from < 0
+    pressed = light.copy()
+    pressed[[0, 3, 4]] = cfg.touch_force      # (legs 3, 4 were light too: they reached on as well)
+    ho.step(cfg.lift_wait, B, z, vz, pressed)
+    assert ho.down == {0, 3, 4} and ho.lift_from < 0
+    for _ in range(int(cfg.probe_stop / cfg.dt) + 2):
+        ho.step(cfg.lift_wait, B, z, vz, pressed)
+    assert ho.lift_from == pytest.approx(cfg.lift_wait)
 
 
 def _controller(contact=None, path_id=5):
