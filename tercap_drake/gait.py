@@ -27,19 +27,24 @@ This is the EFSM's LND phase (thesis 5.3.5): the stance leg's force grows from t
 full weight acceptance quasi-statically, which is what the stiffness regression wants.
 
 The rise waits for the ground (when the contact estimate B is connected). The EFSM ends a
-stance (WAS -> TKO, Table 4) only at a moment when all six feet are down, and with six feet down
-moving one against the others shifts load: a landing foot that keeps sinking after it touched
-tilts the body off a stance foot. So the handover goes leg by leg (:class:`Handover`): a landing
-foot stops sinking once it is down - it reads contact and, with the force estimate F_B
-connected, carries ``touch_force`` (a first light contact rests right at the contact threshold
-and flickers) - slowing to rest within ``probe_stop`` (stopping dead rebounds); a foot still in
-the air at ``lift_wait`` of the shift - on a flat floor the feet reach the ground only at the
-end of the sink, where a tripod straddles a plank and the mattress one foot's ground is
-centimetres lower - reaches further down at ``probe_speed`` while the shift's clock waits, up to
-``probe_depth`` (a hole: the shift goes on without it). Once every landing foot rests on the
-ground, the stance tripod rises and the landing feet go from where they rest to the stance
-height, as the nominal sink would. A half cycle that waited is longer by the wait, about 0.2 s
-on a flat floor.
+stance (WAS -> TKO, Table 4) only at a moment when all six feet read contact, and with six feet
+down, moving one against the others shifts load. So the handover goes leg by leg
+(:class:`Handover`), from the second half of the swing on:
+
+* a landing foot stops where it comes to carry ``touch_force`` (with the force estimate F_B
+  connected; without it, where it first reads contact), slowing to rest within ``probe_stop``
+  (stopping dead rebounds); the others follow the nominal sink;
+* the stance tripod starts to rise once every landing foot reads contact and none is still
+  moving on its own (on soft ground the feet land early and sink on while it rises, which
+  loads them quasi-statically);
+* a foot not yet down at ``lift_wait`` of the shift - on a flat floor the feet reach the ground
+  only at the end of the sink; where a tripod straddles a plank and the mattress one foot's
+  ground is centimetres lower - reaches further down at ``probe_speed`` while the shift's clock
+  waits, until it carries ``touch_force`` (a first light contact rests right at the contact
+  threshold and flickers) or ``probe_depth`` is spent (a hole: the shift goes on without it).
+
+During the rise the landing feet go from where they rest to the stance height. A half cycle that
+waited is longer by the wait, about 0.2 s on a flat floor.
 
 Swing trajectory. The thesis' eq. 16-19 carry typos (eq. 17 reads ``r (t - cos t)``). We use the
 true cycloid, for phase s in [0, 1]:
