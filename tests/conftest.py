@@ -17,3 +17,21 @@ FULL = os.environ.get("TERCAP_FULL", "") == "1"
 @pytest.fixture(scope="session")
 def full_length() -> bool:
     return FULL
+
+
+# hebi-py releases its groups in an atexit handler that can deadlock joining one of its own
+# threads (seen once in CI on this machine: all tests passed, then the interpreter hung in
+# hebiGroupRelease). When the hardware tests imported hebi, leave without running atexit
+# handlers once pytest has finished and reported.
+_EXIT_STATUS = {}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS["status"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    if "hebi" in sys.modules and "status" in _EXIT_STATUS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS["status"])
