@@ -88,9 +88,9 @@ class GaitConfig:
     position_tolerance: float = 0.02   # a node is reached within this distance [m]
     heading_tolerance: float = 0.03    # ... and this heading error [rad]
     start_delay: float = 0.5           # stand this long first so the body settles [s]
-    # Latest shift phase at which the stance tripod starts to rise. Its 7 cm rise then takes at
-    # least 0.3 s: compressed into 0.15 s (0.8) the legs' deceleration read 9-12 N in the observer,
-    # a phantom touch-down that cost six incomplete footfalls each time on planks.
+    # Shift phase from which landing feet still in the air reach down while the shift waits; the
+    # stance tripod's 7 cm rise then still takes at least 0.3 s: compressed into 0.15 s (0.8) the
+    # legs' deceleration read 9-12 N in the observer, a phantom touch-down on planks.
     lift_wait: float = 0.6
     # A landing foot that is not down by lift_wait reaches further at probe_speed, up to
     # probe_depth below its target, while the weight shift waits, so the stance tripod only rises
@@ -362,10 +362,10 @@ class Handover:
         self.z = np.full(6, np.nan)          # commanded height of a foot off the nominal sink
         self.speed = np.zeros(6)             # its downward speed [m/s]
         self.decel = np.zeros(6)
-        self.z_floor = np.full(6, np.nan)    # the deepest a reaching foot may go
+        self.z_floor = np.full(6, -np.inf)   # the deepest a reaching foot may go
         self.lift_from = -1.0                # shift phase at which the rise started (-1: not yet)
         self.landing_z = None                # (z_from, z_to) once the rise started
-        self.waited_ticks = 0
+        self.waited_ticks = 0                # ticks the shift's clock waited for reaching feet
 
     def copy(self) -> "Handover":
         new = copy.copy(self)
@@ -399,8 +399,7 @@ class Handover:
                 self.speed[leg] = cfg.probe_speed if self.z[leg] > self.z_floor[leg] else 0.0
             else:
                 continue
-            self.z[leg] = max(self.z[leg] - self.speed[leg] * dt, self.z_floor[leg]) \
-                if not np.isnan(self.z_floor[leg]) else self.z[leg] - self.speed[leg] * dt
+            self.z[leg] = max(self.z[leg] - self.speed[leg] * dt, self.z_floor[leg])
             moving |= self.speed[leg] > 0.0
         # The rise starts once every landing foot reads contact and none is still reaching or
         # slowing down (a foot in contact but below touch_force before lift_wait keeps sinking
@@ -445,7 +444,6 @@ class _GaitState:
     settle_cycles: int = 0           # neutralising half cycles still owed after stopping
     raised: bool = False             # a tripod hovers shift_height up after its handover
     half_cycles: int = 0
-    hold_ticks: int = 0              # ticks the weight shift waited for landing feet to reach down
     handover: Handover | None = None  # the contact-gated landing of this half cycle's shift
 
     def __deepcopy__(self, memo):
@@ -455,6 +453,11 @@ class _GaitState:
         new.follower = dataclasses.replace(self.follower)
         new.handover = self.handover.copy() if self.handover is not None else None
         return new
+
+    @property
+    def hold_ticks(self) -> int:
+        """Ticks this half cycle's clock waited for landing feet to reach down."""
+        return self.handover.waited_ticks if self.handover is not None else 0
 
 
 class TripodGaitController(LeafSystem):
@@ -471,8 +474,8 @@ class TripodGaitController(LeafSystem):
         self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(Path(())))
         self._X = self.DeclareAbstractInputPort("X_MB", AbstractValue.Make(RigidTransform()))
         # Optional: the contact estimate. When connected, the stance tripod keeps its load in the
-        # weight shift until every foot of the landing tripod is down (or lift_wait has passed),
-        # so there is always a moment with six feet down (the EFSM's WAS -> TKO, Table 4).
+        # weight shift until every foot of the landing tripod is down (Handover), so there is a
+        # moment with six feet down (the EFSM's WAS -> TKO, Table 4).
         self._contact = self.DeclareVectorInputPort("contact", 6)
         # Optional: the observer's foot forces F_B (18); landing feet then press on to touch_force.
         self._F_B = self.DeclareVectorInputPort("F_B", 3 * d.NUM_LEGS)
@@ -507,7 +510,6 @@ class TripodGaitController(LeafSystem):
         cfg = self.config
         p_now = self.core.end_of(gs.half_cycle, self._landing_z(gs))
         gs.handover = None
-        gs.hold_ticks = 0
         step, turn = next_step(gs.follower, pose, cfg)
         moving = np.linalg.norm(step) > 1e-4 or abs(turn) > 1e-4
         if moving:
@@ -569,8 +571,7 @@ class TripodGaitController(LeafSystem):
                     waiting = ho.step((tau - t_swing) / cfg.double_support, self._contact.Eval(context),
                                       p[:, 2], dp[:, 2], fz)
                     if ho.lift_from < 0:
-                        ho.apply(p, dp, waiting)
-                        gs.hold_ticks += waiting   # the half cycle's clock waits
+                        ho.apply(p, dp, waiting)   # (a waiting tick stops the half cycle's clock)
                 if ho.lift_from >= 0:
                     p, dp = self.core.targets(plan, tau, ho.lift_from, ho.landing_z)
             else:
