@@ -6,6 +6,10 @@ of one update: 3 new footholds (the next tripod), mean and std everywhere, with
 
 * ``ours``: one incremental :class:`GpField` over all observations (``add`` + ``mean_grid`` +
   ``std_grid``; each repetition is undone with ``checkpoint``/``rollback`` so n stays fixed);
+* ``dense``: the same, with ``cutoff_tol = 0`` (no tile or row of V left out: the full product
+  ``L21 V``), in a second pass interleaved with ``ours`` (``ours_ms_vs_dense``, ``dense_ms``,
+  ``speedup_vs_dense``); ``v_read_share`` is the median share of V that an update of ``ours``
+  read;
 * ``sklearn``: ``GaussianProcessRegressor(Matern + WhiteKernel, optimizer=None)`` refitted on
   the same n + 3 points, ``predict(grid, return_std=True)``, in the same run;
 
@@ -16,7 +20,9 @@ itself (``StiffnessGpMap``: per-leg GPs, 3 footholds on 3 legs, plus the combina
     python benchmarks/gp_map.py [--reps 25] [--threads 2] [--sklearn-blas-threads N] > gp_map.json
 
 Prints JSON: {"results": [{"n_obs", "ours_ms", "sklearn_ms", "speedup", "max_abs_diff_mean",
-"max_abs_diff_std"}], "map_results": [...], "peak_memory_mb", "ours_memory_mb", ...}.
+"max_abs_diff_std", "ours_ms_vs_dense", "dense_ms", "speedup_vs_dense", "v_read_share",
+"max_abs_diff_vs_dense"}],
+"map_results": [...], "peak_memory_mb", "ours_memory_mb", ...}.
 The machine's speed drifts (shared cores): the load average is reported with the numbers.
 """
 
@@ -35,28 +41,43 @@ def median_ms(ts) -> float:
 
 
 def field_bytes(f) -> int:
-    return sum(a.nbytes for a in (f._V, f._L, f._X, f._r, f._beta, f._G, f._mean, f._var))
+    return sum(a.nbytes for a in (f._V, f._T, f._L, f._X, f._r, f._beta, f._G, f._mean, f._var))
 
 
-def bench_ours(cfg, grid, X, y, n, reps):
-    """Median update time of one pooled GpField at n observations, and its fields after the
-    first update (for the comparison with scikit-learn)."""
+def bench_ours(cfg, grid, X, y, n, reps, dense=False):
+    """Median update time of one pooled GpField at n observations, its fields after the first
+    update (for the comparison with scikit-learn), its memory, and the median share of the
+    (row, tile) pieces of V that an update read. With ``dense``, interleaved with the same
+    updates of a dense field (``cutoff_tol = 0``: every row of V on every tile), timed alike."""
+    import dataclasses
+
     from tercap_drake.gp_map import GpField
-    f = GpField.from_config(cfg, grid, capacity=n + 3)
-    for i in range(0, n, 250):
-        f.add(X[i:min(i + 250, n)], y[i:min(i + 250, n)])
-    ts = []
+    fields = {}
+    cfgs = [("ours", cfg)] + [("dense", dataclasses.replace(cfg, cutoff_tol=0.0))] * dense
+    for name, c in cfgs:
+        f = fields[name] = GpField.from_config(c, grid, capacity=n + 3)
+        for i in range(0, n, 250):
+            f.add(X[i:min(i + 250, n)], y[i:min(i + 250, n)])
+    ts, read, out = {name: [] for name in fields}, [], {}
     for r in range(reps):
         new = slice(n + 3 * r, n + 3 * r + 3)
-        tok = f.checkpoint()
-        t = time.perf_counter()
-        f.add(X[new], y[new])
-        mean, std = f.mean_grid(), f.std_grid(include_noise=True)
-        ts.append(time.perf_counter() - t)
-        if r == 0:
-            fields = (mean.ravel().copy(), std.ravel().copy())
-        f.rollback(tok)
-    return median_ms(ts), fields, field_bytes(f)
+        for name, f in fields.items():
+            tok = f.checkpoint()
+            t = time.perf_counter()
+            f.add(X[new], y[new])
+            mean, std = f.mean_grid(), f.std_grid(include_noise=True)
+            ts[name].append(time.perf_counter() - t)
+            if r == 0:
+                out[name] = (mean.ravel().copy(), std.ravel().copy())
+            f.rollback(tok)
+        u = fields["ours"].last_update
+        read.append(u["row_tiles"] / (u["n"] * fields["ours"]._nt))
+    if not dense:
+        return {"ms": median_ms(ts["ours"]), "fields": out["ours"], "bytes": field_bytes(fields["ours"])}
+    dense_diff = max(float(np.max(np.abs(a - b))) for a, b in zip(out["ours"], out["dense"]))
+    return {"ms": median_ms(ts["ours"]), "dense_ms": median_ms(ts["dense"]), "fields": out["ours"],
+            "bytes": field_bytes(fields["ours"]), "v_read": float(np.median(read)),
+            "dense_diff": dense_diff}
 
 
 def bench_sklearn(cfg, grid, X, y, n, reps, blas_threads=None):
@@ -121,20 +142,29 @@ def main(argv=None) -> int:
     cfg = GpMapConfig(threads=args.threads)
     load0 = os.getloadavg()
     ours, map_results, ours_bytes = {}, [], 0
-    for n in args.sizes:  # ours first, so the peak memory below is the map's alone
+    for n in args.sizes:  # ours first, so the peak memory below is the maps' alone
         ours[n] = bench_ours(cfg, grid, X, y, n, args.reps)
-        ours_bytes = max(ours_bytes, ours[n][2])
+        ours_bytes = max(ours_bytes, ours[n]["bytes"])
         map_results.append(bench_map(cfg, grid, obs, n, args.reps))
-        print(f"n={n}: ours {ours[n][0]:.2f} ms, map {map_results[-1]['map_ms']:.2f} ms", file=sys.stderr)
+        print(f"n={n}: ours {ours[n]['ms']:.2f} ms, map {map_results[-1]['map_ms']:.2f} ms", file=sys.stderr)
     peak_ours = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    vs_dense = {}
+    for n in args.sizes:  # a second pass, ours and dense interleaved
+        vs_dense[n] = bench_ours(cfg, grid, X, y, n, args.reps, dense=True)
+        print(f"n={n}: ours {vs_dense[n]['ms']:.2f} ms, dense {vs_dense[n]['dense_ms']:.2f} ms", file=sys.stderr)
     results = []
     for n in args.sizes:
         sk_ms, m, s = bench_sklearn(cfg, grid, X, y, n, 3 if n <= 1000 else 2, args.sklearn_blas_threads)
-        (mean, std), ms = ours[n][1], ours[n][0]
+        (mean, std), ms = ours[n]["fields"], ours[n]["ms"]
+        o = vs_dense[n]
         results.append({"n_obs": n, "ours_ms": round(ms, 3), "sklearn_ms": round(sk_ms, 1),
                         "speedup": round(sk_ms / ms, 1),
                         "max_abs_diff_mean": float(np.max(np.abs(mean - m))),
-                        "max_abs_diff_std": float(np.max(np.abs(std - s)))})
+                        "max_abs_diff_std": float(np.max(np.abs(std - s))),
+                        "ours_ms_vs_dense": round(o["ms"], 3), "dense_ms": round(o["dense_ms"], 3),
+                        "speedup_vs_dense": round(o["dense_ms"] / o["ms"], 2),
+                        "v_read_share": round(o["v_read"], 3),
+                        "max_abs_diff_vs_dense": o["dense_diff"]})
         print(f"n={n}: {results[-1]}", file=sys.stderr)
     by_n = {r["n_obs"]: r for r in results}
     out = {

@@ -14,21 +14,35 @@ Exactness. :class:`GpField` keeps the lower Cholesky factor ``L`` of ``K(X, X) +
 ``V = L^-1 K(X, grid)`` (n x cells). Adding k points appends k rows to each (triangular solve
 against the existing factor, k x k Cholesky of the Schur complement; no refactoring), then
 updates the grid mean (``+ V_new^T beta_new``) and latent variance (``- sum V_new^2``) with a
-rank-k update. The new rows of ``V`` are the posterior cross-covariance between the new points
-and the grid (scaled by ``L22^-1``), which decays with distance like the kernel: it is computed
-only for cells within ``cutoff_radius`` of a new point, the radius where the prior kernel falls
-below ``cutoff_tol`` (1e-12 by default: 2.87 m for the thesis kernel), and is zero beyond.
-``tests/test_gp_map.py`` measures the resulting error in mean and std against the dense
-computation and scikit-learn (< 1e-9); ``cutoff_tol = 0`` disables the cut-off. Storage is
-band-major (bands of grid rows, x-major inside a band) so that a window is one contiguous
-column range per band. Coincident and duplicate inputs are fine: the Schur complement is
-at least ``sigma_n^2`` (``noise`` must be > 0).
+rank-k update. The new rows ``V_new = L22^-1 (k(Xn, grid) - L21 V)`` are the posterior
+cross-covariance between the new points and the grid (scaled by ``L22^-1``), which decays with
+distance like the kernel. Two cut-offs, both at ``cutoff_tol`` (1e-12 by default, relative to
+``k(0)``; ``cutoff_tol = 0`` disables both and gives the dense computation):
 
-Speed. An update costs O(n^2 k) for the triangular solve and O(n k cells) for the product
-``L21 V`` on the window, which dominates (59 MB of V at n = 1000). BLAS runs single-threaded
-inside the field (multi-threaded OpenBLAS busy-waits and is erratic on a shared machine); the
-product is spread over ``threads`` Python threads by column groups instead, each column made by
-one thread, so results are bit-identical for any thread count. ``benchmarks/gp_map.py`` times it.
+* the grid is cut in tiles (``band_rows`` x ``TILE_COLUMNS`` = 12 x 12 cells); a tile gets new
+  rows only if a new point's prior kernel exceeds ``cutoff_tol`` on it (within
+  ``cutoff_radius``, 2.87 m for the thesis kernel) or a row of ``L21 V`` is needed there;
+  elsewhere ``V_new`` is zero;
+* each row j of ``V`` keeps its largest magnitude on every tile, ``T[t, j] = max |V_jg|``
+  (made once, with the row). Row j contributes at most ``max_i |L21_ij| T[t, j]`` to a cell
+  of tile t; on each tile the rows are left out whose bounds add up to at most
+  ``cutoff_tol k(0)`` (see ``GpField._plan``). So every entry of ``L21 V`` is within
+  ``cutoff_tol k(0)`` of the full sum: a bound, not an estimate. At n = 1000 lawnmower
+  footholds an update reads about a third of ``V``.
+
+``tests/test_gp_map.py`` measures the resulting error in mean and std against the dense
+computation and scikit-learn (< 1e-9). Cells are stored band-major (bands of grid rows, x-major
+inside a band) and ``V`` tile-major (``V[t, j]`` = row j on tile t, contiguous), so the rows a
+tile needs are contiguous pieces. Coincident and duplicate inputs are fine: the Schur complement
+is at least ``sigma_n^2`` (``noise`` must be > 0).
+
+Speed. An update costs O(n^2 k) for the triangular solve and, for ``L21 V``, one small GEMM per
+tile over the rows it needs (read as a contiguous span of rows when they fill most of it, else
+gathered into a buffer that stays in cache), which dominates: it is bound by reading ``V``
+(74 MB at n = 1000). BLAS runs single-threaded inside the field (multi-threaded OpenBLAS
+busy-waits and is erratic on a shared machine); tiles are spread over ``threads`` Python threads
+instead, each tile made by one thread with the same calls, so results are bit-identical for
+any thread count. ``benchmarks/gp_map.py`` times it (and the dense product in the same run).
 
 Reported std. ``GpField.std_grid()`` is the latent std of f (what the map and planner want);
 ``std_grid(include_noise=True)`` adds ``sigma_n^2`` first, which is what scikit-learn's
@@ -70,6 +84,10 @@ THESIS_LENGTH_SCALE = 0.16
 THESIS_NOISE = 0.18
 _BLAS = ThreadpoolController()
 _POOL: list = []  # one shared ThreadPoolExecutor, made on first use
+TILE_COLUMNS = 12  # a tile is band_rows x TILE_COLUMNS cells (144 by default), contiguous
+GATHER_BELOW = 0.8  # a tile's rows are gathered when they fill less of their span than this
+SKIP_LEVEL = 16.0  # first try at the per-row bound (x tol / n) below which rows are skipped
+DENSE_ABOVE = 0.75  # one batched product over all rows when this share of them is needed
 
 
 def _run_parallel(tasks) -> None:
@@ -96,27 +114,33 @@ def _limited(method):
     return wrapper
 
 
-def _split(segs, parts: int) -> list[list[tuple[int, int, int]]]:
-    """Cut column ranges into ``parts`` groups of about equal width: (a, b, output offset)."""
-    total = sum(b - a for a, b in segs)
-    groups, cur, filled, pos = [], [], 0, 0
-    for a, b in segs:
-        while a < b:
-            room = -(-total * (len(groups) + 1) // parts) - filled
-            w = min(b - a, room)
-            cur.append((a, a + w, pos))
-            a, pos, filled = a + w, pos + w, filled + w
-            if filled >= -(-total * (len(groups) + 1) // parts):
-                groups.append(cur)
-                cur = []
-    return groups + ([cur] if cur else [])
-
-
 def _lower_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """L^-1 B for a small lower-triangular L (k x k); k = 1 is a division."""
     if len(L) == 1:
         return B / L[0, 0]
     return solve_triangular(L, B, lower=True, check_finite=False)
+
+
+def _solve_rank_k(L22: np.ndarray, C: np.ndarray, beta: np.ndarray):
+    """V = L22^-1 C (k x cells) and the mean and variance changes V^T beta, sum_i V_i^2.
+
+    For small k by forward substitution row by row (elementwise, so every cell's result is
+    the same whichever cells it is computed with)."""
+    k = len(L22)
+    if k > 4:
+        V = _lower_solve(L22, C)
+        return V, (V * beta[:, None]).sum(axis=0), (V * V).sum(axis=0)
+    V = np.empty_like(C)
+    dm, dv = np.zeros(C.shape[1]), np.zeros(C.shape[1])
+    for i in range(k):
+        v = V[i]
+        np.copyto(v, C[i])
+        for j in range(i):
+            v -= L22[i, j] * V[j]
+        v /= L22[i, i]
+        dm += beta[i] * v
+        dv += v * v
+    return V, dm, dv
 
 
 @dataclasses.dataclass
@@ -172,7 +196,7 @@ class GpField:
 
     def __init__(self, kernel: Kernel, noise: float, x, y, prior_mean: float = 0.0,
                  cutoff_tol: float = 1e-12, alpha: float = 1e-10, capacity: int = 256,
-                 band_rows: int = 6, threads: int = 2):
+                 band_rows: int = 12, threads: int = 2):
         if not noise > 0:
             raise ValueError(f"noise variance must be positive, got {noise}")
         self.kernel = kernel
@@ -187,25 +211,28 @@ class GpField:
         nx, ny = len(self.grid_x), len(self.grid_y)
         self.shape = (ny, nx)
         # Band-major internal cell order: band b = rows [r0, r1); inside, x-major then row.
-        self._bands = []  # (r0, r1, column offset)
+        # Tiles are runs of ``ts`` consecutive internal cells (padded at the end with copies of
+        # the last cell, whose values are never read).
         order = []
         for r0 in range(0, ny, band_rows):
-            r1 = min(r0 + band_rows, ny)
-            self._bands.append((r0, r1, len(order)))
-            order += [r * nx + c for c in range(nx) for r in range(r0, r1)]
-        self._int_to_nat = np.array(order)
-        self._nat_to_int = np.argsort(self._int_to_nat)
-        self._band_ylo = np.array([self.grid_y[r0] for r0, _, _ in self._bands])
-        self._band_yhi = np.array([self.grid_y[r1 - 1] for _, r1, _ in self._bands])
-        self._G = self.grid_points()[self._int_to_nat]
+            order += [r * nx + c for c in range(nx) for r in range(r0, min(r0 + band_rows, ny))]
         self.m = nx * ny
+        self._ts = ts = band_rows * TILE_COLUMNS
+        self._nt = nt = -(-self.m // ts)
+        padded = np.concatenate([order, np.full(nt * ts - self.m, order[-1])]).astype(int)
+        self._nat_to_int = np.argsort(np.array(order))
+        self._G = self.grid_points()[padded]
+        Gt = self._G.reshape(nt, ts, 2)
+        self._box_lo, self._box_hi = Gt.min(axis=1), Gt.max(axis=1)  # (nt, 2) tile boxes
         self._prior_var = kernel.diag(self._G)
-        self._mean = np.full(self.m, self.prior_mean)
+        self._theta0 = self.cutoff_tol * float(self._prior_var.max())
+        self._mean = np.full(len(self._G), self.prior_mean)
         self._var = self._prior_var.copy()
         self.n = 0
         self.version = 0
         self._changes = 0  # counts every add and rollback (grid cache key)
         self._cache = (-1, None, None)
+        self.last_update = {}  # the last add's tiles, (row, tile) products and n before it
         self._cap = 0
         self._reserve(max(int(capacity), 1))
 
@@ -217,34 +244,22 @@ class GpField:
         n = self.n
         X, r, beta = np.zeros((cap, 2)), np.zeros(cap), np.zeros(cap)
         L = np.zeros((cap, cap), order="F")
-        V = np.zeros((cap, self.m))
+        V = np.zeros((self._nt, cap, self._ts))  # tile-major: V[t, j] = row j on tile t
+        T = np.zeros((self._nt, cap))            # T[t, j] = max |V[t, j]|
         if n:
             X[:n], r[:n], beta[:n] = self._X[:n], self._r[:n], self._beta[:n]
             L[:n, :n] = self._L[:n, :n]
-            V[:n] = self._V[:n]
-        self._X, self._r, self._beta, self._L, self._V, self._cap = X, r, beta, L, V, cap
+            V[:, :n], T[:, :n] = self._V[:, :n], self._T[:, :n]
+        self._X, self._r, self._beta, self._L, self._V, self._T, self._cap = X, r, beta, L, V, T, cap
+        self._bufs = []  # gather buffers (one per thread), sized to the capacity
 
-    def _window(self, Xn: np.ndarray) -> list[tuple[int, int]]:
-        """Internal column ranges (one per band) of the cells within cutoff_radius of Xn."""
+    def _in_window(self, Xn: np.ndarray) -> np.ndarray:
+        """Tiles (bool, nt) with a cell within cutoff_radius of a point of Xn."""
         R = self.cutoff_radius
         if not math.isfinite(R):
-            return [(0, self.m)]
-        px, py = Xn[:, 0][None, :], Xn[:, 1][None, :]
-        dy = np.maximum(0.0, np.maximum(self._band_ylo[:, None] - py, py - self._band_yhi[:, None]))
-        half = np.sqrt(np.maximum(R * R - dy * dy, 0.0))
-        inside = dy <= R
-        lo = np.where(inside, px - half, np.inf).min(axis=1)
-        hi = np.where(inside, px + half, -np.inf).max(axis=1)
-        i0 = np.searchsorted(self.grid_x, lo, "left")
-        i1 = np.searchsorted(self.grid_x, hi, "right")
-        segs = []
-        for (r0, r1, off), a, b in zip(self._bands, i0, i1):
-            if b > a:
-                h = r1 - r0
-                segs.append((off + a * h, off + b * h))
-        if sum(b - a for a, b in segs) > 0.85 * self.m:  # fewer, longer products are faster
-            return [(0, self.m)]
-        return segs
+            return np.ones(self._nt, bool)
+        d = np.maximum(0.0, np.maximum(self._box_lo[:, None] - Xn[None], Xn[None] - self._box_hi[:, None]))
+        return (np.einsum("tkd,tkd->tk", d, d) <= R * R).any(axis=1)
 
     # ------------------------------------------------------------------ updates
     @_limited
@@ -273,7 +288,7 @@ class GpField:
             raise np.linalg.LinAlgError("Schur complement is not positive definite")
         beta_new = _lower_solve(L22, rhs)
         A = np.ascontiguousarray(L21T.T) if n else None
-        self._grid_update(Xn, A, L22, beta_new, self._window(Xn))
+        self._grid_update(Xn, A, L22, beta_new)
         self._X[n:n + k] = Xn
         self._r[n:n + k] = rn
         self._beta[n:n + k] = beta_new
@@ -284,35 +299,88 @@ class GpField:
         self.version += 1
         self._changes += 1
 
-    def _grid_update(self, Xn, A, L22, beta_new, segs) -> None:
-        """New rows of V on the window, and the rank-k mean and variance updates:
-        ``V_new = L22^-1 (k(Xn, G) - A V)``. ``A V`` (A = L21, k x n) is the one O(n x cells)
-        step; it is spread over ``threads`` Python threads by column groups (BLAS itself runs
-        single-threaded). Each column is made by one thread, so results do not depend on it."""
-        n, k = self.n, len(Xn)
-        width = sum(b - a for a, b in segs)
-        parts = self.threads if n * width * k > 3_000_000 else 1
+    def _plan(self, Xn, A):
+        """Which tiles get new rows of V, and which old rows of V each of them needs.
 
-        def run(group):
-            G = np.concatenate([self._G[a:b] for a, b, _ in group])
-            c = self.kernel(Xn, G)
-            pos = 0
-            if A is not None:
-                for a, b, _ in group:
-                    c[:, pos:pos + b - a] -= A @ self._V[:n, a:b]
-                    pos += b - a
-            Vn = _lower_solve(L22, c)
-            dm, dv = Vn.T @ beta_new, np.einsum("ij,ij->j", Vn, Vn)
-            pos = 0
-            for a, b, _ in group:
-                w = b - a
-                self._V[n:n + k, a:b] = Vn[:, pos:pos + w]
-                self._mean[a:b] += dm[pos:pos + w]
-                self._var[a:b] -= dv[pos:pos + w]
-                pos += w
+        Row j of ``A V`` contributes at most ``P[t, j] = a_j T[t, j]`` (``a_j = max_i |A_ij|``)
+        to a cell of tile t. On each tile the rows are skipped whose bounds sum to at most
+        ``tol = cutoff_tol k(0)``: those with ``P <= SKIP_LEVEL tol / n`` if their sum stays
+        within tol, else those with ``P <= tol / n``; so no entry of ``A V`` changes by more
+        than tol. A tile is updated if a row is needed there or the prior kernel of a new point
+        exceeds cutoff_tol on it. Returns the tiles and, unless every row is used, the needed
+        rows ``rows[off[t]:off[t + 1]]`` of each tile t (ascending)."""
+        n = self.n
+        inwin = self._in_window(Xn)
+        if A is None or self._theta0 == 0.0:
+            return np.flatnonzero(inwin), None, None
+        P = self._T[:, :n] * np.abs(A).max(axis=0)
+        need = P > SKIP_LEVEL * self._theta0 / n
+        over = np.flatnonzero(np.where(need, 0.0, P).sum(axis=1) > self._theta0)
+        need[over] = P[over] > self._theta0 / n
+        cnt = np.count_nonzero(need, axis=1)
+        off = np.zeros(self._nt + 1, int)
+        np.cumsum(cnt, out=off[1:])
+        return np.flatnonzero(inwin | (cnt > 0)), np.nonzero(need)[1], off
 
-        groups = [g for g in _split(segs, parts) if g]
-        _run_parallel([lambda g=g: run(g) for g in groups])
+    def _grid_update(self, Xn, A, L22, beta_new) -> None:
+        """New rows of V on the tiles of :meth:`_plan`, and the rank-k mean and variance
+        updates: ``V_new = L22^-1 (k(Xn, G) - A V)`` (A = L21, k x n).
+
+        ``A V`` is the one O(n x cells) step, bound by reading V: on each tile it is one small
+        GEMM over the rows that the tile needs, read as their span of contiguous rows when
+        they fill most of it, else gathered first (into a buffer that stays in cache). When
+        nearly every row is needed everywhere, one batched product over a range of tiles.
+        Tiles are spread over ``threads`` Python threads (BLAS itself runs single-threaded);
+        each tile is made by one thread with the same calls, so results do not depend on it."""
+        n, k, ts, nt = self.n, len(Xn), self._ts, self._nt
+        tiles, rows, off = self._plan(Xn, A)
+        if len(tiles) == 0:
+            self.last_update = {"tiles": 0, "row_tiles": 0, "n": n}
+            return
+        if rows is not None:
+            cnt = off[tiles + 1] - off[tiles]
+            pad = np.append(rows, 0)  # a valid index where a tile needs no row
+            first = pad[off[tiles]]
+            span = np.where(cnt > 0, pad[off[tiles + 1] - 1] + 1 - first, 0)
+            hull = cnt >= GATHER_BELOW * span
+            work = np.where(hull, span, cnt)
+        if rows is None or work.sum() >= DENSE_ABOVE * n * len(tiles):
+            rows, tiles = None, np.arange(tiles[0], tiles[-1] + 1)  # one batched product
+            work = np.full(len(tiles), n)
+        self.last_update = {"tiles": len(tiles), "row_tiles": int(work.sum()), "n": n}
+        parts = self.threads if work.sum() * k * ts > 3_000_000 else 1
+        cuts = np.searchsorted(np.cumsum(work + 1), np.linspace(0, work.sum() + len(work), parts + 1)[1:-1])
+        groups = [g for g in np.split(np.arange(len(tiles)), cuts) if len(g)]
+        while len(self._bufs) < len(groups):
+            self._bufs.append(np.empty((self._cap, ts)))
+        if rows is not None:
+            Ar = A[:, rows]
+            plan = list(zip(tiles.tolist(), off[tiles].tolist(), cnt.tolist(), first.tolist(),
+                            span.tolist(), hull.tolist()))
+        G3, mean2, var2 = self._G.reshape(nt, ts, 2), self._mean.reshape(nt, ts), self._var.reshape(nt, ts)
+
+        def run(g, buf):
+            sel = tiles[g]
+            C = np.zeros((len(sel), k, ts))
+            if A is not None and rows is None:
+                np.matmul(A, self._V[sel[0]:sel[-1] + 1, :n], out=C)
+            elif A is not None:
+                for i, (t, o, c, j0, w, contiguous) in enumerate(plan[g[0]:g[-1] + 1]):
+                    if contiguous and c:
+                        np.dot(A[:, j0:j0 + w], self._V[t, j0:j0 + w], out=C[i])
+                    elif c:
+                        sub = np.take(self._V[t], rows[o:o + c], axis=0, out=buf[:c], mode="clip")
+                        np.dot(Ar[:, o:o + c], sub, out=C[i])
+            c = self.kernel(Xn, G3[sel].reshape(-1, 2))
+            c -= C.transpose(1, 0, 2).reshape(k, -1)
+            Vn, dm, dv = _solve_rank_k(L22, c, beta_new)
+            Vt = Vn.reshape(k, len(sel), ts)
+            self._V[sel, n:n + k] = Vt.transpose(1, 0, 2)
+            self._T[sel, n:n + k] = np.abs(Vt).max(axis=2).T
+            mean2[sel] += dm.reshape(-1, ts)
+            var2[sel] -= dv.reshape(-1, ts)
+
+        _run_parallel([lambda g=g, b=b: run(g, b) for g, b in zip(groups, self._bufs)])
 
     def checkpoint(self) -> tuple:
         """A token to undo later ``add`` calls with :meth:`rollback` (cost O(cells))."""
@@ -322,7 +390,8 @@ class GpField:
         n0, version, mean, var = token
         if n0 > self.n:
             raise ValueError("checkpoint is newer than the field")
-        self._V[n0:self.n] = 0.0
+        self._V[:, n0:self.n] = 0.0
+        self._T[:, n0:self.n] = 0.0
         self._L[n0:self.n, :self.n] = 0.0
         self.n, self.version = n0, version
         self._mean[:], self._var[:] = mean, var

@@ -86,7 +86,8 @@ def test_duplicates_with_small_noise_and_other_nu():
 
 
 def test_cutoff_error_below_1e9(grid):
-    """The kernel cut-off is used (windows smaller than the grid) and costs < 1e-9."""
+    """The kernel cut-off and the row bound are used (tiles and rows of V left out of updates)
+    and cost < 1e-9."""
     rng = np.random.default_rng(4)
     cfg = GpMapConfig()
     assert cfg.cutoff_tol > 0 and math.isfinite(cutoff_radius(make_kernel(cfg), cfg.cutoff_tol))
@@ -95,20 +96,45 @@ def test_cutoff_error_below_1e9(grid):
     # tripods along a lawnmower plus a few random ones: realistic and adversarial positions
     centres = [(x, y) for y in np.arange(0.3, 4.5, 0.6) for x in np.arange(0.2, 4.5, 0.35)]
     centres += list(rng.uniform(0, 4.6, (30, 2)))
-    partial = 0
+    partial = skipped = 0
     for c in centres:
         Xn = np.asarray(c) + rng.normal(0, 0.3, (3, 2))
         yn = np.where(rng.uniform(size=3) < 0.3, 0.0, 1.0) + rng.normal(0, 0.1, 3)
-        segs = cut._window(Xn)
-        partial += sum(b - a for a, b in segs) < grid.x.size * grid.y.size
         cut.add(Xn, yn)
         dense.add(Xn, yn)
-    assert partial > len(centres) / 4
+        u = cut.last_update
+        partial += u["tiles"] < cut._nt                # tiles left out (kernel cut-off)
+        skipped += u["row_tiles"] < 0.6 * u["n"] * u["tiles"]  # rows of V left out on tiles
+        assert dense.last_update["row_tiles"] == dense.last_update["n"] * dense._nt
+    assert partial > len(centres) / 4 and skipped > len(centres) / 2
     assert np.abs(cut.mean_grid() - dense.mean_grid()).max() < 1e-9
     assert np.abs(cut.std_grid() - dense.std_grid()).max() < 1e-9
     m, s = sk_predict(cfg, dense.X, dense.values, grid.points())
     assert np.abs(cut.mean_grid().ravel() - m).max() < 1e-9
     assert np.abs(cut.std_grid(True).ravel() - s).max() < 1e-9
+
+
+def test_each_update_is_within_the_row_bound(grid):
+    """On a lawnmower field, one update leaves out most of V yet every entry of
+    k(Xn, G) - L21 V (recovered as L22 V_new) is within 2 cutoff_tol k(0) of the full sum over
+    the field's own V: the kernel cut-off plus the row bound."""
+    from tercap_drake.map_scoring import lawnmower_observations
+    cfg = GpMapConfig()
+    obs = lawnmower_observations(load_scenario("majority_mattress"), lane=0.2, step=0.07)[:603]
+    X, y = np.array([[o.x, o.y] for o in obs]), np.array([o.rho for o in obs])
+    f = GpField.from_config(cfg, grid, capacity=len(X))
+    for i in range(0, 600, 200):
+        f.add(X[i:i + 200], y[i:i + 200])
+    n = f.n
+    V = f._V[:, :n].copy()
+    f.add(X[n:], y[n:])
+    u = f.last_update
+    assert u["n"] == n and u["row_tiles"] < 0.6 * n * f._nt
+    A, L22 = f.L[n:, :n], f.L[n:, n:]
+    full = f.kernel(X[n:], f._G) - np.einsum("ij,tjc->itc", A, V).reshape(3, -1)
+    got = np.einsum("ij,tjc->itc", L22, f._V[:, n:n + 3]).reshape(3, -1)
+    err = np.abs(got - full).max()
+    assert 0 < err <= 2 * cfg.cutoff_tol + 1e-14
 
 
 def test_threads_give_identical_results(grid):
