@@ -21,17 +21,22 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
      a stance that outlasted such a wait is still a clean measurement;
    * Check 3, rigid surface: the extension ``max(dz) - min(dz)`` over the sequence is below
      ``rigid_extension`` (4 mm: a foot sinks < 2 mm into floor or planks and centimetres into a
-     mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression;
+     mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression, provided
+     the foot was pressed: a peak GRF below ``rigid_min_force`` (40 N, about 60 % of a tripod's
+     share of Daisy's weight) is rejected as ``light_load`` instead. Measured: every rigid
+     reading on planks and plates peaked at 85 N or more, while the soft footfalls read rigid
+     inside the mattress were a foot re-touching its own pit at 24-30 N;
    * Check 4, ``discontinuity``: a time gap above ``max_time_gap`` or a sample-to-sample jump of
      the GRF above ``max_force_jump`` or of dz above ``max_displacement_jump``;
 3. a least-squares line F = K dz + b over the window from touch-down (first LND sample) to the
    weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
-   before the fit, a ramp that sank at least twice ``rigid_extension`` but whose loaded part
-   (force above ``buried_fraction`` = 65% of its peak) extends less than ``rigid_extension`` is
-   rigid too (``buried_check``; on the mattress that part still sinks 6-9 mm, on a plate 2 cm
-   under the surface 0-0.3 mm):
+   before the fit, a ramp that sank at least ``buried_min_extension`` (6 mm) but whose loaded
+   part (force above ``buried_fraction`` = 65% of its peak) extends less than
+   ``buried_max_loaded`` (2 mm) is rigid too (``buried_check``). Measured with the handover gait
+   on majority_mattress: on the mattress the loaded part still sinks 6-10 mm; on a plate 2 cm
+   under the surface the foot sinks 6-8 mm at 10-25 N, then 0-0.4 mm while the load climbs:
    the foot sank into a soft layer and then
    stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
@@ -69,6 +74,7 @@ REJECT_REASONS = {
     "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
     "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle + wait_allowance",
     "non_finite_samples": "the sequence holds NaN or infinite heights or forces",
+    "light_load": "Check 3: barely sank, but the GRF peaked below rigid_min_force, too light to call it rigid",
     "discontinuity": "Check 4: a time gap or a jump in GRF or displacement",
     "short_fit_window": "fewer than min_fit_samples from touch-down to the WAS peak GRF",
     "degenerate_fit": "no displacement variation in the fit window",
@@ -95,12 +101,15 @@ class StiffnessExtractorConfig:
     max_duration_factor: float = 1.5
     wait_allowance: float = 0.0     # [s] added to Check 2's limit (set from the gait's waits)
     rigid_extension: float = 0.004
+    rigid_min_force: float = 40.0   # [N] a rigid reading needs a peak GRF at least this high
     max_time_gap: float = 0.02
     max_force_jump: float = 40.0
     max_displacement_jump: float = 0.01
     peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
     buried_fraction: float = 0.65  # "loaded": force above this fraction of the ramp's peak
+    buried_min_extension: float = 0.006  # the buried check needs a ramp that sank this far [m]
+    buried_max_loaded: float = 0.002     # ... and whose loaded part sank less than this [m]
     stiff_ratio: float = 3.0    # a fit failing the gates is kept if K >= this x t_k (0: never)
     max_rse: float = 35.0
     max_mse: float = 85.0
@@ -259,7 +268,10 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     reason = _rejection_before_fit(sequence, dz, c)
     if reason:
         return _measurement(sequence, id, reason=reason)
+    pressed = float(np.max(sequence.fz)) >= c.rigid_min_force
     if float(np.max(dz) - np.min(dz)) < c.rigid_extension:  # Check 3: rigid, accepted
+        if not pressed:
+            return _measurement(sequence, id, reason="light_load")
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid")
     if _discontinuous(sequence, dz, c):
         return _measurement(sequence, id, reason="discontinuity")
@@ -270,7 +282,7 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     ext, loaded = float(np.ptp(dzw)), loaded_extension(dzw, fzw, c.buried_fraction)
     # A linear spring spends (1 - buried_fraction) of its displacement on the loaded part; a foot
     # standing on a plate under a soft layer spends almost none.
-    if (c.buried_check and ext >= 2 * c.rigid_extension and loaded < c.rigid_extension
+    if (c.buried_check and pressed and ext >= c.buried_min_extension and loaded < c.buried_max_loaded
             and loaded < 0.15 * ext):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")

@@ -1,5 +1,6 @@
 """Stiffness extractor: eq. 8 displacement, checks 1-4, regression gates, eq. 9, scale file, systems."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -253,6 +254,53 @@ def test_a_plate_under_the_soft_layer_is_rigid_not_a_bad_fit():
     assert m.accepted and m.rigid and m.rho == 0.0 and m.fit == "buried_rigid"
     off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, buried_check=False))
     assert not off.accepted and off.reject_reason in ("rse", "mse")  # what the thesis' gates do
+
+
+def _ramp_sequence(dz, F):
+    k = np.arange(len(F))
+    return FootfallSequence(id=1, leg=0, sequence=1, R=(2.0, 1.0, 0.025), t=frozen_array(3.0 + k * DT),
+                            z=frozen_array(0.025 - np.asarray(dz)), fz=frozen_array(F),
+                            phase=frozen_array(np.where(k < 60, Phase.LND, Phase.WAS), int))
+
+
+def test_a_plate_under_a_thin_soft_layer_is_rigid():
+    # What the handover gait records on majority_mattress's plates (2 cm under the mattress):
+    # the foot comes down slowly and sinks 6-8 mm at 10-25 N, then the load climbs to ~110 N with
+    # the foot still (0-0.4 mm). The ramp is shorter than 2 x rigid_extension, so the check needs
+    # its own, lower minimum (``buried_min_extension``).
+    n = 300
+    F = np.concatenate([np.linspace(10.0, 25.0, 150), np.linspace(25.0, 110.0, 150)])
+    dz = np.concatenate([np.linspace(0.0, 0.007, 150), 0.007 + np.linspace(0.0, 0.0003, 150)])
+    m = extract(_ramp_sequence(dz, F), CFG)
+    assert len(F) == n and m.accepted and m.rigid and m.fit == "buried_rigid"
+    old = extract(_ramp_sequence(dz, F), dataclasses.replace(CFG, buried_min_extension=0.008))
+    assert not (old.accepted and old.rigid)  # the previous minimum rejected or mis-scored it
+
+
+def test_a_foot_that_barely_sank_under_a_light_load_is_not_called_rigid():
+    # A foot re-touching its own pit in the mattress (recorded at 24 N): it does not sink, but it
+    # was never pressed like a stance foot (85-135 N on planks and plates), so it is no evidence.
+    still = np.full(300, 0.0001)
+    light = extract(_ramp_sequence(still, np.linspace(12.0, 25.0, 300)), CFG)
+    assert not light.accepted and light.reject_reason == "light_load"
+    assert "light_load" in stiffness.REJECT_REASONS
+    pressed = extract(_ramp_sequence(still, np.linspace(12.0, 90.0, 300)), CFG)
+    assert pressed.accepted and pressed.rigid and pressed.fit == "rigid"
+    off = extract(_ramp_sequence(still, np.linspace(12.0, 25.0, 300)), dataclasses.replace(CFG, rigid_min_force=0.0))
+    assert off.accepted and off.rigid
+
+
+def test_a_soft_ramp_ending_in_a_load_step_is_not_read_as_buried():
+    # Mattress, 24 mm of linear ramp to 80 N, then the load steps up to 110 N while the foot is
+    # nearly still (the other tripod lifting): its loaded part (>= 65 % of the peak) sank 3.2 mm,
+    # far more than a foot on a plate (<= 0.4 mm), so it is no buried plate.
+    F = np.concatenate([np.linspace(10.0, 80.0, 240), np.linspace(80.0, 110.0, 60)])
+    dz = np.concatenate([np.linspace(0.0, 0.024, 240), 0.024 + np.linspace(0.0, 0.0003, 60)])
+    seq = _ramp_sequence(dz, F)
+    m = extract(seq, CFG)
+    assert not m.rigid and m.fit != "buried_rigid"
+    loose = extract(seq, dataclasses.replace(CFG, buried_max_loaded=0.004))
+    assert loose.fit == "buried_rigid"  # the bound that would have called it a plate
 
 
 def test_a_poor_fit_far_stiffer_than_the_reference_is_kept_as_stiff():
