@@ -122,6 +122,7 @@ class LocalTrace:
         self.inv = 1.0 / np.maximum(self.var, self.floor)
         self.prec = np.sum(self.inv, 0) - (len(var) - 1) / v0
         self.box = box if box is not None else (gx[0], gx[-1], gy[0], gy[-1])
+        self._buf = np.zeros(0, np.float32)  # kernel windows scattered per layer, reused
         obs = []
         for i in range(len(var)):
             n0 = smap.leg_n_obs[i] if model is not None else 0
@@ -185,36 +186,35 @@ class LocalTrace:
     def batch(self, cands) -> np.ndarray:
         """Tr_w for each candidate ``(xy, legs)`` of a list (one CMA-ES generation at a time:
         the dense algebra of all layers and candidates runs batched)."""
-        return self.trace0 + self._combine(self._reductions(cands), len(cands))
+        return self.trace0 + self._dtrace(cands)
 
-    def _reductions(self, cands):
-        """The variance reductions of all candidates' layers: one (candidate, layer, row0, col0,
-        dv) per group, dv on the group's box of the padded grid (empty without footholds).
-
-        A group is one candidate's footholds Z (k) on one layer. With S = k(Z, Z) - B k(X, Z)
-        + sigma_n^2 I = Li^-1 Li^-T (B the kriging weights of Z on the layer's observations), the
-        reduction on a cell c is |Li (k(Z, c) - B k(X, c))|^2, computed on the group's box (the
-        union of its footholds' kernel windows) with the observations whose weight in Li B is
-        above ``obs_tol``. All groups' k(Z, c) are scattered into one buffer in one step; per
-        group two small products remain."""
+    def _groups(self, cands):
+        """Footholds of all candidates grouped by (layer, candidate): ``gid = layer P + cand``,
+        sorted by it, with each one's slot in its group; None without footholds."""
         L, P = len(self.var), len(cands)
         xy = [np.asarray(xy, float).reshape(-1, 2) for xy, _ in cands]
         nf = np.array([len(z) for z in xy])
         if not nf.sum():
-            return []
+            return None
         xy = np.concatenate(xy)
         leg = (np.concatenate([np.asarray(lg, int).reshape(-1) for _, lg in cands]) if self.gp.per_leg
                else np.zeros(len(xy), int))
-        gid = np.repeat(np.arange(P), nf) * L + leg          # group = (candidate, layer)
+        gid = leg * P + np.repeat(np.arange(P), nf)
         order = np.argsort(gid, kind="stable")
         gid, xy = gid[order], xy[order]
         count = np.bincount(gid, minlength=P * L)
         first = np.concatenate([[0], np.cumsum(count)[:-1]])
-        slot = np.arange(len(gid)) - first[gid]              # position inside its group
-        K = int(count.max())
-        Zp = np.full((P * L, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]  # far dummies
+        return xy, gid, count, first, np.arange(len(gid)) - first[gid]
+
+    def _weights(self, xy, gid, slot, K: int):
+        """Per group (L, P): M = [Li, -Li B] (K x (K + m), float32; S = k(Z, Z) - B k(X, Z) +
+        sigma_n^2 I = Li^-1 Li^-T, B the kriging weights of the group's footholds Z on the
+        layer's observations; far dummies pad groups to K footholds and give zero rows), and
+        which observations matter to each group (weight in Li B above ``obs_tol``)."""
+        L, P = len(self.var), self._P
+        Zp = np.full((L * P, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]  # far dummies
         Zp[gid, slot] = xy
-        Zp = Zp.reshape(P, L, K, 2).transpose(1, 0, 2, 3)     # (L, P, K, 2)
+        Zp = Zp.reshape(L, P, K, 2)
         ls, nu = self.ls, self.nu
         A = _matern(np.sqrt((Zp[..., :, None, 0] - Zp[..., None, :, 0]) ** 2
                             + (Zp[..., :, None, 1] - Zp[..., None, :, 1]) ** 2) / ls, nu)
@@ -226,65 +226,89 @@ class LocalTrace:
         A[..., np.arange(K), np.arange(K)] += self.sn2
         Li = np.linalg.inv(np.linalg.cholesky(A))              # (L, P, K, K)
         M = np.concatenate([Li, -(Li @ Bt.reshape(L, P, K, -1)[..., :self.m])], axis=3).astype(np.float32)
-        # the layer's observations that matter to a group: kriging weight above obs_tol
         keep = np.abs(M[..., K:]).max(axis=2) > self.obs_tol    # (L, P, m)
         for i, nn in enumerate(self.n_near):
             keep[i, :, nn:] = False
-        # kernel windows of every foothold, scattered into per-group boxes (k, rows, cols)
+        return M, keep
+
+    def _dtrace(self, cands) -> np.ndarray:
+        """Change of Tr_w per candidate.
+
+        The reduction of layer l's variance on a cell c by a group's footholds Z is
+        ``|Li (k(Z, c) - B k(X, c))|^2``, computed on the group's box (the union of its
+        footholds' kernel windows) with the observations that matter to the group
+        (:meth:`_weights`). One layer at a time, for all candidates at once: their k(Z, c) are
+        scattered into one buffer over the union of the layer's boxes, and the observations'
+        k(X, c) (kept by any candidate; zero weight where a candidate does not keep one) are
+        read from ``KXR`` once, so two batched products give every candidate's reduction;
+        cells outside a candidate's own box are masked to zero (each candidate's value does not
+        depend on the others in the batch). The layers are then combined per cell like the
+        map: with the BCM rule the layers' precision changes are summed on one canvas."""
+        L, P = len(self.var), len(cands)
+        dtr = np.zeros(P)
+        g = self._groups(cands)
+        if g is None:
+            return dtr
+        xy, gid, count, first, slot = g
+        K, self._P = int(count.max()), P
+        M, keep = self._weights(xy, gid, slot, K)
         Kw, R, Cc = self._windows(xy)
         w = Kw.shape[1]
-        real = np.nonzero(count)[0]
+        real = np.nonzero(count)[0]                          # groups with footholds
         st = first[real]
-        r0, c0 = np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st)
-        H, W = np.maximum.reduceat(R, st) + w - r0, np.maximum.reduceat(Cc, st) + w - c0
-        k = count[real]
-        base = np.concatenate([[0], np.cumsum(H * W * k)[:-1]])
-        g = np.searchsorted(real, gid)                         # foothold -> index into real
+        gr0, gc0 = np.minimum.reduceat(R, st), np.minimum.reduceat(Cc, st)
+        gr1, gc1 = np.maximum.reduceat(R, st) + w, np.maximum.reduceat(Cc, st) + w
+        glay, gcand = real // P, real % P
+        layers = np.unique(glay)
+        lr0, lc0 = np.minimum.reduceat(gr0, np.searchsorted(glay, layers)), np.minimum.reduceat(gc0, np.searchsorted(glay, layers))
+        lr1, lc1 = np.maximum.reduceat(gr1, np.searchsorted(glay, layers)), np.maximum.reduceat(gc1, np.searchsorted(glay, layers))
+        H, W = lr1 - lr0, lc1 - lc0
+        size = P * K * H * W
+        base = np.concatenate([[0], np.cumsum(size)[:-1]])
+        if len(self._buf) < size.sum():
+            self._buf = np.zeros(int(size.sum() * 1.25), np.float32)
+        buf = self._buf[:int(size.sum())]
+        buf.fill(0.0)
+        fl = np.searchsorted(layers, gid // P)               # foothold -> index into layers
         off = np.arange(w)
-        idx = ((base[g] + slot * H[g] * W[g])[:, None, None]
-               + ((R - r0[g])[:, None, None] + off[None, :, None]) * W[g][:, None, None]
-               + ((Cc - c0[g])[:, None, None] + off[None, None, :]))
-        buf = np.zeros(int(np.sum(H * W * k)), np.float32)
+        idx = ((base[fl] + ((gid % P) * K + slot) * H[fl] * W[fl])[:, None, None]
+               + ((R - lr0[fl])[:, None, None] + off[None, :, None]) * W[fl][:, None, None]
+               + ((Cc - lc0[fl])[:, None, None] + off[None, None, :]))
         buf[idx.ravel()] = Kw.ravel()
-        li, lc = real % L, real // L
-        kept = keep[li, lc]                                     # (groups, m)
-        gi, pi = np.nonzero(kept)
-        split = np.searchsorted(gi, np.arange(1, len(real)))
-        out = []
-        for b, p in enumerate(np.split(pi, split)):
-            c, i = int(lc[b]), int(li[b])
-            kb, y0, x0, h, wd, o = int(k[b]), int(r0[b]), int(c0[b]), int(H[b]), int(W[b]), int(base[b])
-            T = M[i, c, :kb, :kb] @ buf[o:o + kb * h * wd].reshape(kb, h * wd)
-            if len(p):
-                T += M[i, c][:kb, K + p] @ self.KXR[i][p, y0:y0 + h, x0:x0 + wd].reshape(len(p), -1)
-            out.append((c, i, y0, x0, np.einsum("ij,ij->j", T, T).reshape(h, wd)))
-        return out
-
-    def _combine(self, groups, P: int) -> np.ndarray:
-        """Change of Tr_w per candidate from the groups' variance reductions (:meth:`_reductions`:
-        candidate, layer, box origin, dv). With the BCM rule the layers' precision changes are
-        summed per cell on one canvas covering every box."""
-        dtr = np.zeros(P)
-        if not groups:
-            return dtr
-        if not self.gp.per_leg or self.gp.combine == "equal":
-            for c, i, y0, x0, dv in groups:
-                sl = (slice(y0, y0 + dv.shape[0]), slice(x0, x0 + dv.shape[1]))
-                old = self.var[(i,) + sl]
-                dtr[c] += float(np.vdot(self.w[sl], np.maximum(old - dv, 0.0) - old))
-            return dtr / len(self.var)
-        R0, C0 = min(g[2] for g in groups), min(g[3] for g in groups)
-        R1 = max(g[2] + g[4].shape[0] for g in groups)
-        C1 = max(g[3] + g[4].shape[1] for g in groups)
-        canvas = np.zeros((P, R1 - R0, C1 - C0))
-        for c, i, y0, x0, dv in groups:
-            h, wd = dv.shape
+        bcm = self.gp.per_leg and self.gp.combine != "equal"
+        if bcm:
+            R0, C0, R1, C1 = lr0.min(), lc0.min(), lr1.max(), lc1.max()
+            canvas = np.zeros((P, R1 - R0, C1 - C0))
+        rows, cols = np.arange(H.max()), np.arange(W.max())
+        for q, i in enumerate(layers.tolist()):
+            h, wd, y0, x0 = int(H[q]), int(W[q]), int(lr0[q]), int(lc0[q])
+            T = np.matmul(M[i, :, :, :K], buf[base[q]:base[q] + size[q]].reshape(P, K, h * wd))
+            kp = np.flatnonzero(keep[i].any(axis=0))
+            if len(kp):
+                Mx = M[i][:, :, K + kp] * keep[i][:, None, kp]
+                T += (Mx.reshape(P * K, -1) @ self.KXR[i][kp, y0:y0 + h, x0:x0 + wd].reshape(len(kp), -1)).reshape(T.shape)
+            np.square(T, out=T)
+            dv = T.sum(axis=1).reshape(P, h, wd)
+            # each candidate's own box on this layer (empty without footholds there)
+            mine = glay == i
+            lo_r, hi_r, lo_c, hi_c = (np.zeros(P, int) for _ in range(4))
+            lo_r[gcand[mine]], hi_r[gcand[mine]] = gr0[mine] - y0, gr1[mine] - y0
+            lo_c[gcand[mine]], hi_c[gcand[mine]] = gc0[mine] - x0, gc1[mine] - x0
+            dv *= ((rows[:h] >= lo_r[:, None]) & (rows[:h] < hi_r[:, None]))[:, :, None]
+            dv *= ((cols[:wd] >= lo_c[:, None]) & (cols[:wd] < hi_c[:, None]))[:, None, :]
             sl = (i, slice(y0, y0 + h), slice(x0, x0 + wd))
+            if not bcm:
+                old = self.var[sl]
+                d = np.maximum(old - dv, 0.0) - old
+                dtr += d.reshape(P, -1) @ self.w[sl[1:]].reshape(-1)
+                continue
             d = np.subtract(self.var[sl], dv)
             np.maximum(d, self.floor, out=d)
             np.reciprocal(d, out=d)
             d -= self.inv[sl]
-            canvas[c, y0 - R0:y0 - R0 + h, x0 - C0:x0 - C0 + wd] += d
+            canvas[:, y0 - R0:y0 - R0 + h, x0 - C0:x0 - C0 + wd] += d
+        if not bcm:
+            return dtr / L
         # cells no box touches give 1/prec - vcomb = 0 exactly (the same arithmetic)
         canvas += self.prec[R0:R1, C0:C1]
         np.maximum(canvas, 1.0 / self.v0, out=canvas)
