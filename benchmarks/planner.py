@@ -12,7 +12,11 @@ the local region holds as many nearby observations as in a real run. The robot s
 * ``naive_eval_ms``: :func:`tercap_drake.planner.naive_trace` per candidate (scikit-learn refit
   per leg with the footholds added, std over the grid, legs combined like the map);
 * ``max_rel_diff``: largest |ours - naive| / naive over the same candidates;
-* extras: ``footholds_ms`` (the kinematic gait per candidate), ``speedup``, ``candidates``.
+* ``replan_eval_ms``, ``replan_objective_share``: the objective per candidate as the replans
+  call it (later generations are closer together than first draws), and its share of
+  ``replan_s``'s wall time;
+* extras: ``footholds_ms`` (the kinematic gait per candidate), ``speedup``, ``candidates``,
+  ``loadavg_start_end`` (the machine is shared).
 
 Run: ``python benchmarks/planner.py [--replans 5] [--naive 10]``; prints one JSON object.
 """
@@ -61,16 +65,30 @@ def main() -> int:
     from threadpoolctl import threadpool_limits
     from tercap_drake.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, cell_weights,
                                       naive_trace)
+    load0 = os.getloadavg()[0]
     sc, snap, state, end = build()
     cfg = PlannerConfig()
     walker = KinematicGait()
     lp = LocalPlanner(cfg, walker, sc.arena.size)
     os.chdir(tempfile.mkdtemp())  # pycma must write nothing; checked below
+    import tercap_drake.planner as planner_module
+    spent = {"s": 0.0, "candidates": 0}
+
+    class Timed(LocalTrace):  # the planner's objective, timed inside the replans
+        def batch(self, cands):
+            t = time.perf_counter()
+            out = super().batch(cands)
+            spent["s"] += time.perf_counter() - t
+            spent["candidates"] += len(cands)
+            return out
+
+    planner_module.LocalTrace = Timed
     replan = []
     for k in range(args.replans):
         t = time.perf_counter()
         lp.plan(snap, state, end, seed=cfg.seed + k)
         replan.append(time.perf_counter() - t)
+    planner_module.LocalTrace = LocalTrace
     assert not os.listdir("."), "pycma wrote files"
     # Candidates as CMA-ES draws them in its first generations.
     rng = np.random.default_rng(1)
@@ -100,6 +118,9 @@ def main() -> int:
            "naive_eval_ms": 1e3 * float(np.median(naive)), "max_rel_diff": float(diff.max()),
            "speedup": float(np.median(naive) / np.median(ours)), "footholds_ms": footholds_ms,
            "replan_all_s": [round(v, 3) for v in replan], "candidates": len(ref),
+           "replan_eval_ms": 1e3 * spent["s"] / spent["candidates"],
+           "replan_objective_share": spent["s"] / sum(replan),
+           "loadavg_start_end": [round(load0, 2), round(os.getloadavg()[0], 2)],
            "footholds_per_candidate": float(np.mean([len(c[0]) for c in cands])), "observations": snap.n_obs}
     print(json.dumps(out))
     return 0

@@ -210,7 +210,8 @@ class LocalTrace:
         """Per group (L, P): M = [Li, -Li B] (K x (K + m), float32; S = k(Z, Z) - B k(X, Z) +
         sigma_n^2 I = Li^-1 Li^-T, B the kriging weights of the group's footholds Z on the
         layer's observations; far dummies pad groups to K footholds and give zero rows), and
-        which observations matter to each group (weight in Li B above ``obs_tol``)."""
+        which observations matter to any group of a layer (L, m); those that do not matter to
+        a group (weight in Li B at most ``obs_tol``) have weight 0 in its M."""
         L, P = len(self.var), self._P
         Zp = np.full((L * P, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]  # far dummies
         Zp[gid, slot] = xy
@@ -229,7 +230,8 @@ class LocalTrace:
         keep = np.abs(M[..., K:]).max(axis=2) > self.obs_tol    # (L, P, m)
         for i, nn in enumerate(self.n_near):
             keep[i, :, nn:] = False
-        return M, keep
+        M[..., K:] *= keep[:, :, None, :]                       # weight 0 where not kept
+        return M, keep.any(axis=1)
 
     def _dtrace(self, cands) -> np.ndarray:
         """Change of Tr_w per candidate.
@@ -279,23 +281,24 @@ class LocalTrace:
         if bcm:
             R0, C0, R1, C1 = lr0.min(), lc0.min(), lr1.max(), lc1.max()
             canvas = np.zeros((P, R1 - R0, C1 - C0))
-        rows, cols = np.arange(H.max()), np.arange(W.max())
+        # each group's own box relative to its layer's union box
+        gq = np.searchsorted(layers, glay)
+        own = np.stack([gr0 - lr0[gq], gr1 - lr0[gq], gc0 - lc0[gq], gc1 - lc0[gq]], axis=1)
+        partial = (own[:, 0] > 0) | (own[:, 1] < H[gq]) | (own[:, 2] > 0) | (own[:, 3] < W[gq])
+        gstart = np.searchsorted(glay, layers).tolist() + [len(glay)]
         for q, i in enumerate(layers.tolist()):
             h, wd, y0, x0 = int(H[q]), int(W[q]), int(lr0[q]), int(lc0[q])
             T = np.matmul(M[i, :, :, :K], buf[base[q]:base[q] + size[q]].reshape(P, K, h * wd))
-            kp = np.flatnonzero(keep[i].any(axis=0))
+            kp = np.flatnonzero(keep[i])
             if len(kp):
-                Mx = M[i][:, :, K + kp] * keep[i][:, None, kp]
-                T += (Mx.reshape(P * K, -1) @ self.KXR[i][kp, y0:y0 + h, x0:x0 + wd].reshape(len(kp), -1)).reshape(T.shape)
+                Mx = M[i][:, :, K + kp].reshape(P * K, -1)
+                T += (Mx @ self.KXR[i][kp, y0:y0 + h, x0:x0 + wd].reshape(len(kp), -1)).reshape(T.shape)
             np.square(T, out=T)
             dv = T.sum(axis=1).reshape(P, h, wd)
-            # each candidate's own box on this layer (empty without footholds there)
-            mine = glay == i
-            lo_r, hi_r, lo_c, hi_c = (np.zeros(P, int) for _ in range(4))
-            lo_r[gcand[mine]], hi_r[gcand[mine]] = gr0[mine] - y0, gr1[mine] - y0
-            lo_c[gcand[mine]], hi_c[gcand[mine]] = gc0[mine] - x0, gc1[mine] - x0
-            dv *= ((rows[:h] >= lo_r[:, None]) & (rows[:h] < hi_r[:, None]))[:, :, None]
-            dv *= ((cols[:wd] >= lo_c[:, None]) & (cols[:wd] < hi_c[:, None]))[:, None, :]
+            # zero outside each candidate's own box (without footholds on the layer dv is 0)
+            for gi in np.flatnonzero(partial[gstart[q]:gstart[q + 1]]).tolist():
+                c, (a, b, e, f) = gcand[gstart[q] + gi], own[gstart[q] + gi].tolist()
+                dv[c, :a], dv[c, b:], dv[c, :, :e], dv[c, :, f:] = 0.0, 0.0, 0.0, 0.0
             sl = (i, slice(y0, y0 + h), slice(x0, x0 + wd))
             if not bcm:
                 old = self.var[sl]
