@@ -9,6 +9,7 @@ checked against. Split out of ``tercap_drake.planner``, which re-exports it.
 import math
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.linalg import cho_solve
 from scipy.special import ndtr
 
@@ -28,6 +29,23 @@ def _matern(r: np.ndarray, nu: float) -> np.ndarray:
         a = r * math.sqrt(5.0)
         return (1.0 + a + a * a / 3.0) * np.exp(-a)
     raise ValueError(f"LocalTrace supports Matern nu 0.5, 1.5, 2.5, got {nu}")
+
+
+def _scale(nu: float, ls: float) -> float:
+    """Factor on distances for :func:`_matern_scaled`: sqrt(3) / ls for Matern 3/2, else 1 / ls."""
+    return (math.sqrt(3.0) if nu == 1.5 else 1.0) / ls
+
+
+def _matern_scaled(a: np.ndarray, nu: float) -> np.ndarray:
+    """Matern of distances already multiplied by ``_scale(nu, ls)``: for Matern 3/2 straight
+    from its a = sqrt(3) d / ls, in place (``a`` is overwritten); else ``_matern`` of r = d / ls."""
+    if nu != 1.5:
+        return _matern(a, nu)
+    e = np.negative(a)
+    np.exp(e, out=e)
+    a += 1.0
+    a *= e
+    return a
 
 
 def _kern(A: np.ndarray, B: np.ndarray, ls: float, nu: float) -> np.ndarray:
@@ -156,6 +174,7 @@ class LocalTrace:
                 w = bw.shape[1]
                 for j in range(nn):
                     self.KXR[i, j, r[j]:r[j] + w, c[j]:c[j] + w] = bw[j]
+        self._Xs = self.X * _scale(self.nu, self.ls)
 
     def _windows(self, Z: np.ndarray):
         """Kernel windows (F, w, w) float32 around points Z, and their origins (rows, cols)."""
@@ -164,20 +183,12 @@ class LocalTrace:
         r = np.clip(np.rint((Z[:, 1] - self.y0) / res).astype(int) - hw, 0, self.var.shape[1] - w)
         c = np.clip(np.rint((Z[:, 0] - self.x0) / res).astype(int) - hw, 0, self.var.shape[2] - w)
         off = np.arange(2 * hw + 1)
-        # distances scaled before squaring: by 1 / ls (r of _matern), for Matern 3/2 straight to
-        # its a = sqrt(3) d / ls
-        s = (math.sqrt(3.0) if self.nu == 1.5 else 1.0) / ls
+        s = _scale(self.nu, ls)  # distances scaled before squaring (see _matern_scaled)
         dy = (((self.y0 + res * (r[:, None] + off)) - Z[:, 1:2]) * s).astype(np.float32)
         dx = (((self.x0 + res * (c[:, None] + off)) - Z[:, 0:1]) * s).astype(np.float32)
         a = np.square(dy)[:, :, None] + np.square(dx)[:, None, :]
         np.sqrt(a, out=a)
-        if self.nu != 1.5:
-            return _matern(a, self.nu), r, c
-        e = np.negative(a)
-        np.exp(e, out=e)
-        a += 1.0
-        a *= e
-        return a, r, c
+        return _matern_scaled(a, self.nu), r, c
 
     def __call__(self, xy, legs) -> float:
         """Tr_w after adding footholds ``xy`` (F, 2) made by ``legs`` (F,)."""
@@ -215,15 +226,14 @@ class LocalTrace:
         L, P = len(self.var), self._P
         Zp = np.full((L * P, K, 2), 2e5) + 10.0 * np.arange(K)[:, None]  # far dummies
         Zp[gid, slot] = xy
-        Zp = Zp.reshape(L, P, K, 2)
-        ls, nu = self.ls, self.nu
-        A = _matern(np.sqrt((Zp[..., :, None, 0] - Zp[..., None, :, 0]) ** 2
-                            + (Zp[..., :, None, 1] - Zp[..., None, :, 1]) ** 2) / ls, nu)
-        Zf = Zp.reshape(L, P * K, 2)
-        Kzx = _matern(np.sqrt((Zf[:, :, None, 0] - self.X[:, None, :, 0]) ** 2
-                              + (Zf[:, :, None, 1] - self.X[:, None, :, 1]) ** 2) / ls, nu)
+        Zp = Zp.reshape(L, P, K, 2) * _scale(self.nu, self.ls)
+        A = _matern_scaled(np.sqrt((Zp[..., :, None, 0] - Zp[..., None, :, 0]) ** 2
+                                   + (Zp[..., :, None, 1] - Zp[..., None, :, 1]) ** 2), self.nu)
+        Zf, Xs = Zp.reshape(L, P * K, 2), self._Xs
+        Kzx = _matern_scaled(np.sqrt((Zf[:, :, None, 0] - Xs[:, None, :, 0]) ** 2
+                                     + (Zf[:, :, None, 1] - Xs[:, None, :, 1]) ** 2), self.nu)
         Bt = Kzx @ self.Kinv                                   # (L, P K, n) kriging weights
-        A -= np.einsum("lpkn,lpjn->lpkj", Bt.reshape(L, P, K, -1), Kzx.reshape(L, P, K, -1))
+        A -= Bt.reshape(L, P, K, -1) @ Kzx.reshape(L, P, K, -1).transpose(0, 1, 3, 2)
         A[..., np.arange(K), np.arange(K)] += self.sn2
         Li = np.linalg.inv(np.linalg.cholesky(A))              # (L, P, K, K)
         M = np.concatenate([Li, -(Li @ Bt.reshape(L, P, K, -1)[..., :self.m])], axis=3).astype(np.float32)
@@ -272,11 +282,10 @@ class LocalTrace:
         buf = self._buf[:int(size.sum())]
         buf.fill(0.0)
         fl = np.searchsorted(layers, gid // P)               # foothold -> index into layers
-        off = np.arange(w)
-        idx = ((base[fl] + ((gid % P) * K + slot) * H[fl] * W[fl])[:, None, None]
-               + ((R - lr0[fl])[:, None, None] + off[None, :, None]) * W[fl][:, None, None]
-               + ((Cc - lc0[fl])[:, None, None] + off[None, None, :]))
-        buf[idx.ravel()] = Kw.ravel()
+        # every window row is a run of w cells: written through a view of all runs of buf
+        starts = ((base[fl] + ((gid % P) * K + slot) * H[fl] * W[fl] + (R - lr0[fl]) * W[fl] + Cc - lc0[fl])[:, None]
+                  + np.arange(w) * W[fl][:, None])
+        sliding_window_view(buf, w, writeable=True)[starts.ravel()] = Kw.reshape(-1, w)
         bcm = self.gp.per_leg and self.gp.combine != "equal"
         if bcm:
             R0, C0, R1, C1 = lr0.min(), lc0.min(), lr1.max(), lc1.max()
