@@ -88,6 +88,8 @@ TILE_COLUMNS = 12  # a tile is band_rows x TILE_COLUMNS cells (144 by default), 
 GATHER_BELOW = 0.8  # a tile's rows are gathered when they fill less of their span than this
 SKIP_LEVEL = 16.0  # first try at the per-row bound (x tol / n) below which rows are skipped
 DENSE_ABOVE = 0.75  # one batched product over all rows when this share of them is needed
+DENSE_BELOW = 3_000_000  # ... or when V holds at most this many values (n x cells): then the
+                         # per-tile bookkeeping costs more than it saves
 
 
 def _run_parallel(tasks) -> None:
@@ -307,11 +309,12 @@ class GpField:
         ``tol = cutoff_tol k(0)``: those with ``P <= SKIP_LEVEL tol / n`` if their sum stays
         within tol, else those with ``P <= tol / n``; so no entry of ``A V`` changes by more
         than tol. A tile is updated if a row is needed there or the prior kernel of a new point
-        exceeds cutoff_tol on it. Returns the tiles and, unless every row is used, the needed
-        rows ``rows[off[t]:off[t + 1]]`` of each tile t (ascending)."""
+        exceeds cutoff_tol on it. Returns the tiles and, unless every row is used (also for a
+        small V, see ``DENSE_BELOW``), the needed rows ``rows[off[t]:off[t + 1]]`` of each tile
+        t (ascending)."""
         n = self.n
         inwin = self._in_window(Xn)
-        if A is None or self._theta0 == 0.0:
+        if A is None or self._theta0 == 0.0 or n * self.m <= DENSE_BELOW:
             return np.flatnonzero(inwin), None, None
         P = self._T[:, :n] * np.abs(A).max(axis=0)
         need = P > SKIP_LEVEL * self._theta0 / n
@@ -329,7 +332,7 @@ class GpField:
         ``A V`` is the one O(n x cells) step, bound by reading V: on each tile it is one small
         GEMM over the rows that the tile needs, read as their span of contiguous rows when
         they fill most of it, else gathered first (into a buffer that stays in cache). When
-        nearly every row is needed everywhere, one batched product over a range of tiles.
+        nearly every row is needed everywhere, batched products over runs of adjacent tiles.
         Tiles are spread over ``threads`` Python threads (BLAS itself runs single-threaded);
         each tile is made by one thread with the same calls, so results do not depend on it."""
         n, k, ts, nt = self.n, len(Xn), self._ts, self._nt
@@ -345,12 +348,12 @@ class GpField:
             hull = cnt >= GATHER_BELOW * span
             work = np.where(hull, span, cnt)
         if rows is None or work.sum() >= DENSE_ABOVE * n * len(tiles):
-            rows, tiles = None, np.arange(tiles[0], tiles[-1] + 1)  # one batched product
-            work = np.full(len(tiles), n)
+            rows, work = None, np.full(len(tiles), n)  # batched products over runs of tiles
         self.last_update = {"tiles": len(tiles), "row_tiles": int(work.sum()), "n": n}
-        parts = self.threads if work.sum() * k * ts > 3_000_000 else 1
-        cuts = np.searchsorted(np.cumsum(work + 1), np.linspace(0, work.sum() + len(work), parts + 1)[1:-1])
-        groups = [g for g in np.split(np.arange(len(tiles)), cuts) if len(g)]
+        groups = [np.arange(len(tiles))]
+        if self.threads > 1 and work.sum() * k * ts > 3_000_000:  # split by work, in order
+            cuts = np.searchsorted(np.cumsum(work + 1), np.linspace(0, work.sum() + len(work), self.threads + 1)[1:-1])
+            groups = [g for g in np.split(groups[0], cuts) if len(g)]
         while len(self._bufs) < len(groups):
             self._bufs.append(np.empty((self._cap, ts)))
         if rows is not None:
@@ -363,7 +366,9 @@ class GpField:
             sel = tiles[g]
             C = np.zeros((len(sel), k, ts))
             if A is not None and rows is None:
-                np.matmul(A, self._V[sel[0]:sel[-1] + 1, :n], out=C)
+                cut = [0, *(np.flatnonzero(np.diff(sel) != 1) + 1).tolist(), len(sel)]
+                for a, b in zip(cut[:-1], cut[1:]):
+                    np.matmul(A, self._V[sel[a]:sel[b - 1] + 1, :n], out=C[a:b])
             elif A is not None:
                 for i, (t, o, c, j0, w, contiguous) in enumerate(plan[g[0]:g[-1] + 1]):
                     if contiguous and c:

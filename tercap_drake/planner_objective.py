@@ -2,8 +2,10 @@
 
 Stage: planning (pure; thesis 7.3, eq. 12). ``LocalTrace`` computes the trace reduction from
 hypothetical footholds directly (posterior cross-covariance with the grid and a k x k solve,
-never a GP refit), exploiting the kernel's decay; ``naive_trace`` is the scikit-learn refit it is
-checked against. Split out of ``tercap_drake.planner``, which re-exports it.
+never a GP refit), exploiting the kernel's decay, for a whole CMA-ES generation at once (one
+layer at a time for all candidates: a few batched products per layer); ``naive_trace`` is the
+scikit-learn refit it is checked against. Split out of ``tercap_drake.planner``, which
+re-exports it.
 """
 
 import math

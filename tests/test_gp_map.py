@@ -8,7 +8,7 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 
 from tercap_drake.config import load_typed
-from tercap_drake.gp_map import (GpField, GpMapConfig, Observation, ObservationHeap,
+from tercap_drake.gp_map import (DENSE_BELOW, GpField, GpMapConfig, Observation, ObservationHeap,
                                  StiffnessGpMap, cutoff_radius, make_kernel, sklearn_kernel)
 from tercap_drake.messages import FootholdMeasurement
 from tercap_drake.scenario import MapGrid, load_scenario, map_grid
@@ -96,7 +96,7 @@ def test_cutoff_error_below_1e9(grid):
     # tripods along a lawnmower plus a few random ones: realistic and adversarial positions
     centres = [(x, y) for y in np.arange(0.3, 4.5, 0.6) for x in np.arange(0.2, 4.5, 0.35)]
     centres += list(rng.uniform(0, 4.6, (30, 2)))
-    partial = skipped = 0
+    partial = skipped = large = 0
     for c in centres:
         Xn = np.asarray(c) + rng.normal(0, 0.3, (3, 2))
         yn = np.where(rng.uniform(size=3) < 0.3, 0.0, 1.0) + rng.normal(0, 0.1, 3)
@@ -104,9 +104,11 @@ def test_cutoff_error_below_1e9(grid):
         dense.add(Xn, yn)
         u = cut.last_update
         partial += u["tiles"] < cut._nt                # tiles left out (kernel cut-off)
-        skipped += u["row_tiles"] < 0.6 * u["n"] * u["tiles"]  # rows of V left out on tiles
+        if u["n"] * cut.m > DENSE_BELOW:               # V large enough for the row bound
+            large += 1
+            skipped += u["row_tiles"] < 0.6 * u["n"] * u["tiles"]  # rows of V left out on tiles
         assert dense.last_update["row_tiles"] == dense.last_update["n"] * dense._nt
-    assert partial > len(centres) / 4 and skipped > len(centres) / 2
+    assert partial > len(centres) / 4 and large > 20 and skipped > large / 2
     assert np.abs(cut.mean_grid() - dense.mean_grid()).max() < 1e-9
     assert np.abs(cut.std_grid() - dense.std_grid()).max() < 1e-9
     m, s = sk_predict(cfg, dense.X, dense.values, grid.points())
