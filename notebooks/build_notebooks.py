@@ -491,16 +491,18 @@ show(fig, "05_informative_planning")
 for p in planners:
     print(p, "final recall median", np.median([run[-1][1] for run in curves[p]]))""",
     """md:**Conclusion.** The optimiser spreads its candidates over the budget's reach and picks the
-path that crosses the most uncertain part of the map (left panel vs right), i.e. the thesis'
-Fig 32 behaviour: with a budget, minimising the covariance trace leads the robot to unmeasured
-regions, and in the sweep it finds buried objects sooner than the predetermined lawnmower at the
-same distance. The thesis' objective is blind to the measured values (only variances enter), so
-its path is the same on every arena for a given seed; the adaptive variant weights cells by the
-chance that they hide something stiffer than the majority terrain. Its lead over plain CMA-ES in
-the sweep above (one seed per arena) lies inside the spread between arenas: over the larger
-`tercap sweep --scenarios 20 --seeds 2` both medians were 0.667 (lawnmower 0.5). With physics,
-the 16 m exploration above found both hidden plates with no false-positive blob, where the
-thesis' Hyp. 5 asks that the planner lead the robot to what it has not yet measured.""",
+path that crosses the most uncertain part of the map (left panel vs right), the thesis' Fig 32
+behaviour. In the sweep above (a few arenas, one seed each) and in the larger
+`tercap sweep --scenarios 30 --seeds 2` (docs/commands/sweep.md: at half the lawnmower's
+distance, median recall CMA-ES 0.75, adaptive 0.75, lawnmower 0.50), minimising the covariance
+trace finds buried objects sooner than the predetermined lawnmower at the same distance. The
+thesis' objective is blind to the measured values (only variances enter), so its path is the
+same on every arena for a given seed; the adaptive variant weights each cell by how open its
+stiff/soft call still is (level set). It matches plain CMA-ES in median recall and leads
+slightly in mean (0.79 against 0.77), which is inside the spread between arenas. With physics,
+the exploration above is the check of Hyp. 5: the robot heads from its start corner into the
+unmeasured part of the arena, and the printed recall and false-positive blobs say what the
+map found of the plates it walked over.""",
 ]
 
 
