@@ -314,16 +314,19 @@ class GpField:
         t (ascending)."""
         n = self.n
         inwin = self._in_window(Xn)
-        if A is None or self._theta0 == 0.0 or n * self.m <= DENSE_BELOW:
+        if A is None or self._theta0 == 0.0:
             return np.flatnonzero(inwin), None, None
         P = self._T[:, :n] * np.abs(A).max(axis=0)
         need = P > SKIP_LEVEL * self._theta0 / n
         over = np.flatnonzero(np.where(need, 0.0, P).sum(axis=1) > self._theta0)
         need[over] = P[over] > self._theta0 / n
         cnt = np.count_nonzero(need, axis=1)
+        tiles = np.flatnonzero(inwin | (cnt > 0))
+        if n * self.m <= DENSE_BELOW:
+            return tiles, None, None
         off = np.zeros(self._nt + 1, int)
         np.cumsum(cnt, out=off[1:])
-        return np.flatnonzero(inwin | (cnt > 0)), np.nonzero(need)[1], off
+        return tiles, np.nonzero(need)[1], off
 
     def _grid_update(self, Xn, A, L22, beta_new) -> None:
         """New rows of V on the tiles of :meth:`_plan`, and the rank-k mean and variance
