@@ -277,7 +277,8 @@ class LocalTrace:
         lr0, lc0 = np.minimum.reduceat(gr0, np.searchsorted(glay, layers)), np.minimum.reduceat(gc0, np.searchsorted(glay, layers))
         lr1, lc1 = np.maximum.reduceat(gr1, np.searchsorted(glay, layers)), np.maximum.reduceat(gc1, np.searchsorted(glay, layers))
         H, W = lr1 - lr0, lc1 - lc0
-        size = P * K * H * W
+        Kl = count.reshape(L, P)[layers].max(axis=1)        # footholds per group, per layer
+        size = P * Kl * H * W
         base = np.concatenate([[0], np.cumsum(size)[:-1]])
         if len(self._buf) < size.sum():
             self._buf = np.zeros(int(size.sum() * 1.25), np.float32)
@@ -285,7 +286,7 @@ class LocalTrace:
         buf.fill(0.0)
         fl = np.searchsorted(layers, gid // P)               # foothold -> index into layers
         # every window row is a run of w cells: written through a view of all runs of buf
-        starts = ((base[fl] + ((gid % P) * K + slot) * H[fl] * W[fl] + (R - lr0[fl]) * W[fl] + Cc - lc0[fl])[:, None]
+        starts = ((base[fl] + ((gid % P) * Kl[fl] + slot) * H[fl] * W[fl] + (R - lr0[fl]) * W[fl] + Cc - lc0[fl])[:, None]
                   + np.arange(w) * W[fl][:, None])
         sliding_window_view(buf, w, writeable=True)[starts.ravel()] = Kw.reshape(-1, w)
         bcm = self.gp.per_leg and self.gp.combine != "equal"
@@ -298,11 +299,12 @@ class LocalTrace:
         partial = (own[:, 0] > 0) | (own[:, 1] < H[gq]) | (own[:, 2] > 0) | (own[:, 3] < W[gq])
         gstart = np.searchsorted(glay, layers).tolist() + [len(glay)]
         for q, i in enumerate(layers.tolist()):
-            h, wd, y0, x0 = int(H[q]), int(W[q]), int(lr0[q]), int(lc0[q])
-            T = np.matmul(M[i, :, :, :K], buf[base[q]:base[q] + size[q]].reshape(P, K, h * wd))
+            h, wd, y0, x0, k = int(H[q]), int(W[q]), int(lr0[q]), int(lc0[q]), int(Kl[q])
+            # rows and columns past a layer's largest group are dummies (zero): left out
+            T = np.matmul(M[i, :, :k, :k], buf[base[q]:base[q] + size[q]].reshape(P, k, h * wd))
             kp = np.flatnonzero(keep[i])
             if len(kp):
-                Mx = M[i][:, :, K + kp].reshape(P * K, -1)
+                Mx = M[i][:, :k, K + kp].reshape(P * k, -1)
                 T += (Mx @ self.KXR[i][kp, y0:y0 + h, x0:x0 + wd].reshape(len(kp), -1)).reshape(T.shape)
             np.square(T, out=T)
             dv = T.sum(axis=1).reshape(P, h, wd)
