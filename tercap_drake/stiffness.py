@@ -33,10 +33,12 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
    before the fit, a ramp that sank at least ``buried_min_extension`` (6 mm) but whose loaded
-   part (force above ``buried_fraction`` = 65% of its peak) extends less than
+   part (force above ``buried_fraction`` = 40% of its peak) extends less than
    ``buried_max_loaded`` (2 mm) is rigid too (``buried_check``). Measured with the handover gait
-   on majority_mattress: on the mattress the loaded part still sinks 6-10 mm; on a plate 2 cm
-   under the surface the foot sinks 6-8 mm at 10-25 N, then 0-0.4 mm while the load climbs:
+   on majority_mattress: on a plate 2 cm under the surface the foot sinks 6-8 mm at 10-25 N
+   (up to ~25% of the peak), then 0-0.4 mm while the load climbs; on the mattress the part above
+   40% of the peak still sinks > 10 mm, also when the ramp ends in a load step (the other tripod
+   lifting) that a 65% fraction would take for a plate:
    the foot sank into a soft layer and then
    stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
@@ -107,7 +109,7 @@ class StiffnessExtractorConfig:
     max_displacement_jump: float = 0.01
     peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
-    buried_fraction: float = 0.65  # "loaded": force above this fraction of the ramp's peak
+    buried_fraction: float = 0.4   # "loaded": force above this fraction of the ramp's peak
     buried_min_extension: float = 0.006  # the buried check needs a ramp that sank this far [m]
     buried_max_loaded: float = 0.002     # ... and whose loaded part sank less than this [m]
     stiff_ratio: float = 3.0    # a fit failing the gates is kept if K >= this x t_k (0: never)

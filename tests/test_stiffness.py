@@ -291,16 +291,17 @@ def test_a_foot_that_barely_sank_under_a_light_load_is_not_called_rigid():
 
 
 def test_a_soft_ramp_ending_in_a_load_step_is_not_read_as_buried():
-    # Mattress, 24 mm of linear ramp to 80 N, then the load steps up to 110 N while the foot is
-    # nearly still (the other tripod lifting): its loaded part (>= 65 % of the peak) sank 3.2 mm,
-    # far more than a foot on a plate (<= 0.4 mm), so it is no buried plate.
-    F = np.concatenate([np.linspace(10.0, 80.0, 240), np.linspace(80.0, 110.0, 60)])
-    dz = np.concatenate([np.linspace(0.0, 0.024, 240), 0.024 + np.linspace(0.0, 0.0003, 60)])
+    # Mattress (recorded on majority_mattress): 25 mm of linear ramp to 85 N, then the load steps
+    # up to 125 N while the foot is nearly still (the other tripod lifting). Above 65 % of the
+    # peak it sank only 1.3 mm, as a foot on a plate would; above 40 % (buried_fraction) it sank
+    # 11.7 mm, where a foot on a plate under a thin layer has long stopped (it stops by ~25 %).
+    F = np.concatenate([np.linspace(10.0, 85.0, 250), np.linspace(85.0, 125.0, 50)])
+    dz = np.concatenate([np.linspace(0.0, 0.025, 250), 0.025 + np.linspace(0.0, 0.00005, 50)])
     seq = _ramp_sequence(dz, F)
     m = extract(seq, CFG)
     assert not m.rigid and m.fit != "buried_rigid"
-    loose = extract(seq, dataclasses.replace(CFG, buried_max_loaded=0.004))
-    assert loose.fit == "buried_rigid"  # the bound that would have called it a plate
+    for loose in (dict(buried_fraction=0.65), dict(buried_fraction=0.65, buried_max_loaded=0.004)):
+        assert extract(seq, dataclasses.replace(CFG, **loose)).fit == "buried_rigid"  # what it prevents
 
 
 def test_a_poor_fit_far_stiffer_than_the_reference_is_kept_as_stiff():
