@@ -44,19 +44,20 @@ from tercap_drake.planner import KinematicGait, PlannerConfig, WalkState, make_p
 
 @dataclasses.dataclass
 class MeasurementModelConfig:
-    """Foothold noise model. Defaults: :func:`fit_noise` on ``notebooks/data`` (1274 physics
-    footfalls after the start-up; tests/test_measurement_model.py checks they still agree)."""
-    reject_prob: float = 0.21        # footfalls on soft ground the extractor rejects (1122)
-    stiff_reject_prob: float = 0.30  # the same with the whole foot disk on stiff truth (112)
-    edge_reject_prob: float = 0.43   # the same straddling a stiff edge (40)
-    soft_mean: float = 0.99          # rho on the majority mattress, before clipping at 1
-    soft_std: float = 0.12           # (censored-normal fit: 46% of the readings clip at 1)
-    false_stiff_prob: float = 0.002  # soft readings below 0.5 away from stiff ground (2 of 882)
-    stiff_mean: float = 0.0          # rho on a rigid surface (all 70 readings on planks: 0)
+    """Foothold noise model. Defaults: :func:`fit_noise` on ``notebooks/data`` (the two physics
+    lawnmowers with the current gait and extractor, 1125 footfalls after the start-up;
+    tests/test_measurement_model.py checks they still agree)."""
+    reject_prob: float = 0.08        # footfalls on soft ground the extractor rejects (1003)
+    stiff_reject_prob: float = 0.0   # the same with the whole foot disk on stiff truth (86)
+    edge_reject_prob: float = 0.14   # the same straddling a stiff edge (36)
+    soft_mean: float = 1.0           # rho on the majority mattress, before clipping at 1
+    soft_std: float = 0.16           # (censored-normal fit: 48% of the readings clip at 1)
+    false_stiff_prob: float = 0.0    # soft readings below 0.5 away from stiff ground (0 of 924)
+    stiff_mean: float = 0.0          # rho on a rigid surface (all 75 readings on planks: 0)
     stiff_std: float = 0.0
-    buried_mean: float = 0.23        # rho over a buried plate (8 readings, 0.16-0.27)
-    buried_std: float = 0.04
-    edge_full: float = 0.17          # stiff disk fraction from which the foot always reads stiff
+    buried_mean: float = 0.05        # rho over a buried plate (11 readings: ten 0, one 0.58)
+    buried_std: float = 0.17
+    edge_full: float = 0.22          # stiff disk fraction from which the foot always reads stiff
     foot_radius: float = 0.025       # [m] disk whose stiff fraction is f
     disk_points: int = 3             # rings of the disk sampling (1 + 3 k (k + 1) points)
 

@@ -2,9 +2,11 @@
 
 import argparse
 import json
+import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from tercap_drake import scenario as scn
 from tercap_drake.commands import sweep
@@ -28,17 +30,28 @@ def test_rho_drawn_from_ground_truth():
     rim = np.tile([[x_edge - 0.02, plank.center[1]]], (n, 1))  # a sliver of the disk on it
     rho = {k: model.measure(xy)[1] for k, xy in
            (("soft", soft), ("plate", on_plate), ("plank", on_plank), ("edge", edge), ("rim", rim))}
-    # as fitted to the physics footfalls: N(0.99, 0.12) clipped at 1, 0.2% false stiff readings
-    assert rho["soft"].mean() == pytest.approx(0.94, abs=0.01) and (rho["soft"] <= 1.0).all()
-    assert np.mean(rho["soft"] >= 1.0) == pytest.approx(0.46, abs=0.04)
-    assert np.mean(rho["soft"] < 0.5) < 0.01
-    # a plate under the mattress reads 0.23 +- 0.04, a plank 0 (the extractor's clip)
-    assert rho["plate"].mean() == pytest.approx(0.23, abs=0.01) and rho["plate"].std() == pytest.approx(0.04, abs=0.01)
+    # the fitted normals, clipped into [0, 1] like eq. 9's scores: moments from scipy, not the model
+    c = MeasurementModelConfig()
+    def clipped(mu, sd):
+        if sd == 0:
+            return min(max(mu, 0.0), 1.0), 0.0
+        m1 = stats.norm.expect(lambda x: np.clip(x, 0, 1), loc=mu, scale=sd)
+        m2 = stats.norm.expect(lambda x: np.clip(x, 0, 1) ** 2, loc=mu, scale=sd)
+        return m1, math.sqrt(max(m2 - m1 * m1, 0.0))
+    assert rho["soft"].mean() == pytest.approx(clipped(c.soft_mean, c.soft_std)[0], abs=0.01)
+    assert (rho["soft"] <= 1.0).all()
+    assert np.mean(rho["soft"] >= 1.0) == pytest.approx(stats.norm.sf(1.0, c.soft_mean, c.soft_std), abs=0.04)
+    assert np.mean(rho["soft"] < 0.5) < 0.01 + c.false_stiff_prob
+    # a plate under the mattress reads the buried normal (clipped), a plank 0 (the extractor's clip)
+    pm, ps = clipped(c.buried_mean, c.buried_std)
+    assert rho["plate"].mean() == pytest.approx(pm, abs=0.01) and rho["plate"].std() == pytest.approx(ps, abs=0.01)
+    assert rho["plate"].mean() < 0.5
     assert (rho["plank"] == 0.0).all()
     # a foot on an edge is carried by the stiff side: it reads stiff, not an average
     assert np.mean(rho["edge"] == 0.0) == 1.0
     f_rim = model.stiff_fraction(rim[:1])[0]
-    assert 0 < f_rim < 0.17 and np.mean(rho["rim"] == 0.0) == pytest.approx(f_rim / 0.17, abs=0.04)
+    assert 0 < f_rim < c.edge_full
+    assert np.mean(rho["rim"] < 0.5) == pytest.approx(f_rim / c.edge_full, abs=0.04)
     assert model.stiff_fraction([plank.center, [2.4, 0.8]]).tolist() == [1.0, 0.0]
     assert stiff_at(sc, [[-0.1, 1.0], [2.4, 0.8], plate.center]).tolist() == [True, False, True]  # floor outside
     acc, r = MeasurementModel(sc, MeasurementModelConfig(reject_prob=0.3), seed=1).measure(soft)
@@ -52,7 +65,7 @@ def test_rho_drawn_from_ground_truth():
 def test_noise_defaults_are_the_fit_to_the_physics_footfalls():
     cfg, counts = fit_noise()
     assert cfg == MeasurementModelConfig(), "refit: paste fit_noise()'s values into MeasurementModelConfig"
-    assert counts["soft"] > 1000 and counts["full"] > 100 and counts["buried_accepted"] >= 8
+    assert counts["soft"] > 1000 and counts["full"] > 80 and counts["buried_accepted"] >= 8
 
 
 def test_random_arenas_valid_and_reproducible():
