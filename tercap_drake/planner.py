@@ -75,8 +75,8 @@ class PlannerConfig:
     adaptive_floor: float = 0.05     # smallest cell weight of the adaptive objective
     adaptive_weight: str = "level_set"  # "level_set": 2 min(P, 1 - P) | "stiff": P (cell_weights)
     adaptive_explore: float = 0.0    # share of the distance budget over which the weights ramp in
-    cell_tol: float = 1e-2           # cells where the prior kernel is below this are skipped
-    obs_tol: float = 1e-4            # observations with kriging weight below this are skipped
+    cell_tol: float = 3e-2           # cells where the prior kernel is below this are skipped
+    obs_tol: float = 1e-3            # observations with kriging weight below this are skipped
 
     def validate(self) -> "PlannerConfig":
         if self.objective not in OBJECTIVES:

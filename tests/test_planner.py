@@ -56,6 +56,21 @@ def test_trace_matches_naive_sklearn_refit(combine, per_leg, adaptive):
         assert lt([], []) == pytest.approx(naive_trace(snap, np.zeros((0, 2)), [], gp, weights=w), rel=1e-9)
 
 
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_trace_with_the_planners_cutoffs_stays_within_1e4(adaptive):
+    # The planner runs LocalTrace with its own (looser) cut-offs: the issue allows 1e-4 relative.
+    gp, pc = GpMapConfig(), PlannerConfig(objective="adaptive" if adaptive else "cmaes")
+    rng = np.random.default_rng(11)
+    for seed in (3, 4):
+        _, snap = small_map(gp, 120, seed)
+        w = cell_weights(snap, pc)
+        lt = LocalTrace(snap, gp, weights=w, cell_tol=pc.cell_tol, obs_tol=pc.obs_tol)
+        cands = [random_footholds(rng, int(rng.integers(10, 30))) for _ in range(3)]
+        for (xy, legs), v in zip(cands, lt.batch(cands)):
+            ref = naive_trace(snap, xy, legs, gp, weights=w)
+            assert abs(v - ref) <= 1e-4 * ref
+
+
 def test_trace_without_observations_and_batch_consistency():
     gp = GpMapConfig()
     sc = scn.parse_scenario(SMALL)
