@@ -492,17 +492,19 @@ for p in planners:
     print(p, "final recall median", np.median([run[-1][1] for run in curves[p]]))""",
     """md:**Conclusion.** The optimiser spreads its candidates over the budget's reach and picks the
 path that crosses the most uncertain part of the map (left panel vs right), the thesis' Fig 32
-behaviour. In the sweep above (a few arenas, one seed each) and in the larger
-`tercap sweep --scenarios 30 --seeds 2` (docs/commands/sweep.md: at half the lawnmower's
-distance, median recall CMA-ES 0.75, adaptive 0.75, lawnmower 0.50), minimising the covariance
-trace finds buried objects sooner than the predetermined lawnmower at the same distance. The
-thesis' objective is blind to the measured values (only variances enter), so its path is the
-same on every arena for a given seed; the adaptive variant weights each cell by how open its
-stiff/soft call still is (level set). It matches plain CMA-ES in median recall and leads
-slightly in mean (0.79 against 0.77), which is inside the spread between arenas. With physics,
-the exploration above is the check of Hyp. 5: the robot heads from its start corner into the
-unmeasured part of the arena, and the printed recall and false-positive blobs say what the
-map found of the plates it walked over.""",
+behaviour. Minimising the covariance trace finds buried objects sooner than the predetermined
+lawnmower at the same distance: in the sweep above (20 arenas, one seed each; the printed
+medians) and in the larger `tercap sweep --scenarios 30 --seeds 2` (docs/commands/sweep.md: at
+half the lawnmower's distance, median recall CMA-ES 1.00, adaptive 1.00, lawnmower 0.50; means
+0.83 / 0.86 / 0.59). The thesis' objective is blind to the measured values (only variances
+enter), so its path is the same on every arena for a given seed; the adaptive variant weights
+each cell by how open its stiff/soft call still is (level set). It leads plain CMA-ES in mean
+recall and in paired wins over the 60 runs (9 won, 5 lost), but not in median recall or median
+RMSE, and with one seed per arena, as above, it can fall behind in the median: the difference
+lies inside the spread between arenas. With physics, the exploration above is the check of
+Hyp. 5: the robot heads from its start corner into the unmeasured part of the arena, and the
+printed recall and false-positive blobs say what the map found of the plates it walked over.""",
+
 ]
 
 
