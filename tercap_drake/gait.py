@@ -32,8 +32,8 @@ down, moving one against the others shifts load. So the handover goes leg by leg
 (:class:`Handover`), from the second half of the swing on:
 
 * a landing foot stops where it comes to carry ``touch_force`` (with the force estimate F_B
-  connected; without it, where it first reads contact), slowing to rest within ``probe_stop``
-  (stopping dead rebounds); the others follow the nominal sink;
+  connected; without it, where it first reads contact), coming to rest within ``probe_stop``
+  (one tick); the others follow the nominal sink;
 * the stance tripod starts to rise once every landing foot reads contact and none is still
   moving on its own (on soft ground the feet land early and sink on while it rises, which
   loads them quasi-statically);
@@ -97,7 +97,11 @@ class GaitConfig:
     # once all six feet are down (the EFSM's WAS -> TKO needs sum(B) = 6, Table 4).
     probe_speed: float = 0.05          # [m/s]
     probe_depth: float = 0.05          # [m]
-    probe_stop: float = 0.02           # a reaching foot that touched slows to rest in this time [s]
+    # A foot that touched stops within this time [s]: 4 ms is one tick, i.e. at once. With 20 ms
+    # a foot landing on a plank, centimetres above where the swing expected the ground, kept
+    # pressing and lifted the body off a mattress stance foot (16 of 22 EFSM misses on the
+    # mixed-terrain lawnmower); 90 s there: efsm_complete_fraction 0.975 -> 1.0.
+    probe_stop: float = 0.004
     # With the force estimate F_B connected, a landing foot counts as down once it carries this
     # much (not at the first light contact, which rests right at the contact threshold) [N].
     touch_force: float = 15.0

@@ -101,10 +101,18 @@ def test_with_force_feedback_a_reaching_foot_presses_on_to_touch_force():
     pressed = light.copy()
     pressed[[0, 3, 4]] = cfg.touch_force      # (legs 3, 4 were light too: they reached on as well)
     ho.step(cfg.lift_wait, B, z, vz, pressed)
-    assert ho.down == {0, 3, 4} and ho.lift_from < 0
-    for _ in range(int(cfg.probe_stop / cfg.dt) + 2):
+    assert ho.down == {0, 3, 4}
+    # at rest within probe_stop (the default, one tick, stops them at once), then the rise
+    ticks = 0
+    while ho.lift_from < 0 and ticks < 100:
         ho.step(cfg.lift_wait, B, z, vz, pressed)
-    assert ho.lift_from == pytest.approx(cfg.lift_wait)
+        ticks += 1
+    assert ho.lift_from == pytest.approx(cfg.lift_wait) and ticks <= max(1, int(cfg.probe_stop / cfg.dt)) + 1
+    slow = Handover(GaitConfig(probe_stop=0.02), d.TRIPODS[0], -0.2)
+    for _ in range(5):
+        slow.step(cfg.lift_wait, B, z, vz, light)
+    slow.step(cfg.lift_wait, B, z, vz, pressed)
+    assert slow.down == {0, 3, 4} and slow.lift_from < 0   # still slowing down: no rise yet
 
 
 def _controller(contact=None, path_id=5):
