@@ -50,11 +50,6 @@ def _matern_scaled(a: np.ndarray, nu: float) -> np.ndarray:
     return a
 
 
-def _kern(A: np.ndarray, B: np.ndarray, ls: float, nu: float) -> np.ndarray:
-    d2 = (A[:, None, 0] - B[None, :, 0]) ** 2 + (A[:, None, 1] - B[None, :, 1]) ** 2
-    return _matern(np.sqrt(d2) / ls, nu)
-
-
 ADAPTIVE_WEIGHTS = ("level_set", "stiff")
 
 

@@ -34,13 +34,12 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
    before the fit, a ramp that sank at least ``buried_min_extension`` (6 mm) but whose loaded
    part (force above ``buried_fraction`` = 40% of its peak) extends less than
-   ``buried_max_loaded`` (2 mm) is rigid too (``buried_check``). Measured with the handover gait
+   ``buried_max_loaded`` (2 mm) is rigid too (``buried_check``): the foot sank into a soft layer
+   and then stood on something hard under it (a buried plate). Measured with the handover gait
    on majority_mattress: on a plate 2 cm under the surface the foot sinks 6-8 mm at 10-25 N
    (up to ~25% of the peak), then 0-0.4 mm while the load climbs; on the mattress the part above
    40% of the peak still sinks > 10 mm, also when the ramp ends in a load step (the other tripod
-   lifting) that a 65% fraction would take for a plate:
-   the foot sank into a soft layer and then
-   stood on something hard under it (a buried plate). One line fits such a kinked ramp badly, so
+   lifting) that a 65% fraction would take for a plate. One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
    likewise a fit that fails the gates but is at least ``stiff_ratio`` (3) times as stiff as the
    leg's reference is kept (``fit = "stiff"``): its rho is small whatever the fit's error;
@@ -288,7 +287,7 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
             and loaded < 0.15 * ext):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
-    if float(np.ptp(dzw)) <= 0.0:
+    if ext <= 0.0:
         return _measurement(sequence, id, reason="degenerate_fit")
     K, _, rse, mse = fit_stiffness(dzw, fzw)
     stats = dict(K=K, rse=rse, mse=mse)
