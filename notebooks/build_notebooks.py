@@ -387,13 +387,65 @@ for leg in range(6):
     print(f"leg {leg}: {len(acc)} footfalls; largest difference to scikit-learn: mean "
           f"{np.max(np.abs(field.mean_grid().ravel() - mu - cfg.prior_mean)):.1e}, std "
           f"{np.max(np.abs(field.std_grid(include_noise=True).ravel() - sd)):.1e}")""",
+    """md:## What limits the IoU: coverage, then perception
+
+Two controlled comparisons, each changing one thing. (1) The recorded footfalls with their
+measured scores against the *same* footfalls labelled from the ground truth at the footfall
+centre (perfect perception): the difference is what perception costs. (2) Synthetic lawnmower
+footfalls (`map_scoring.lawnmower_observations`: tripod footfalls every 0.15 m of body travel,
+the gait's largest step, labelled from the truth plus N(0, 0.1) noise; not physics) for lanes
+0.5 m apart, as walked, down to 0.15 m: how far coverage limits the map, for the per-leg map
+(the thesis' and the default) and for one GP over all legs (`per_leg: false`).""",
+    """from tercap_drake.map_scoring import lawnmower_observations
+
+def iou_of(sc, obs, per_leg=True):
+    gmap = StiffnessGpMap(GpMapConfig(per_leg=per_leg), scn.map_grid(sc))
+    for o in obs:
+        gmap.push(o)
+    gmap.process()
+    xy = np.array([[o.x, o.y] for o in obs])
+    s = score_map(np.asarray(gmap.snapshot().mean), scn.ground_truth(sc), footfall_xy=xy)
+    return s["iou_stiff"], s["recall"]
+
+LANES = (0.5, 0.35, 0.25, 0.2, 0.15)
+coverage = {}
+for name, (sc, rows, smap, truth, score) in maps.items():
+    acc = [r for r in rows if r["accepted"] == "1" and r["rho"] != ""]
+    measured = [Observation(float(r["time"]), int(r["leg"]), float(r["x"]), float(r["y"]), float(r["rho"])) for r in acc]
+    perfect = [o._replace(rho=1.0 - float(r["truth_rigid"])) for o, r in zip(measured, acc)]
+    c = coverage[name] = {"measured": iou_of(sc, measured), "perfect": iou_of(sc, perfect)}
+    for per_leg in (True, False):
+        c[per_leg] = [iou_of(sc, lawnmower_observations(sc, lane=w, step=0.15), per_leg) for w in LANES]
+    print(f"{name}: recorded footfalls, IoU (recall) with measured scores {c['measured'][0]:.3f} ({c['measured'][1]:.2f}), "
+          f"with perfect labels {c['perfect'][0]:.3f} ({c['perfect'][1]:.2f})")
+    for i, w in enumerate(LANES):
+        print(f"  synthetic, lanes {w:.2f} m: per-leg map {c[True][i][0]:.3f} ({c[True][i][1]:.2f}), "
+              f"one GP {c[False][i][0]:.3f} ({c[False][i][1]:.2f})")
+
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+for ax, (name, c) in zip(axes, coverage.items()):
+    ax.plot(LANES, [v[0] for v in c[True]], "o-", label="synthetic, per-leg map")
+    ax.plot(LANES, [v[0] for v in c[False]], "s--", label="synthetic, one GP")
+    ax.plot([0.5], [c["measured"][0]], "k*", ms=12, label="physics walk, measured")
+    ax.plot([0.5], [c["perfect"][0]], "kx", ms=10, label="physics walk, perfect labels")
+    ax.axhline(0.8, color="r", lw=0.8, ls=":", label="issue target 0.8")
+    ax.invert_xaxis(); ax.set_xlabel("lane spacing [m]"); ax.set_title(name); ax.grid(alpha=0.3)
+axes[0].set_ylabel("IoU of stiff cells (walked area)")
+axes[1].legend(fontsize=8, loc="lower right")
+show(fig, "04_iou_vs_coverage")""",
     """md:**Conclusion.** The GP map reproduces the layout of both arenas inside the walked area:
 planks and the hidden plates appear as low-score (stiff) regions, mattress as 1, with the
 uncertainty low along the walked lanes and back at the prior away from them — the thesis'
 observations for Figs 28 and 30. The issue's target for this experiment is an IoU of at least
 0.8 for the stiff cells inside the walked area and every plate a stiff blob; the numbers above
-are the measured ones. Footfalls at plank borders get intermediate scores, and the GP blurs the
-edges over about a length scale (0.16 m), which is what limits the IoU of thin planks.""",
+are the measured ones, and the IoU stays below it. The comparisons above say why. Perfect
+perception on the same footfalls gains about 0.05: the misread footfalls are foot disks that
+straddle a plank edge and are carried by the plank. Coverage decides the rest: with lanes
+0.5 m apart, as walked, even perfect labels give 0.54-0.64, and the IoU climbs as the lanes
+close up. One GP over all legs reaches 0.8 at lanes about 0.2 m apart (2.5 times the walking);
+the per-leg map (the thesis' choice, since legs perceive differently; the default) trails it by
+0.04-0.08 and reaches 0.8 only on the mixed terrain at 0.15 m. Every hidden plate is found
+(recall, in brackets, 1.0; the mixed terrain hides none) in every case.""",
 ]
 
 # --------------------------------------------------------------------------- 05 planning
