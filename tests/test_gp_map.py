@@ -152,6 +152,30 @@ def test_threads_give_identical_results(grid):
     np.testing.assert_array_equal(one.var_grid(), two.var_grid())
 
 
+def test_per_leg_map_threads_give_identical_results(grid):
+    # The thesis map with fields big enough that their grid updates are split over threads
+    # (threads = 2), and a batch that touches every leg: bit-identical to one thread, and each
+    # leg's field still scikit-learn's GP on that leg's footfalls.
+    rng = np.random.default_rng(5)
+    obs = [Observation(0.01 * i, i % 6, *rng.uniform(0, 4.6, 2), rng.uniform(0, 1)) for i in range(2200)]
+    maps = [StiffnessGpMap(GpMapConfig(threads=t), grid) for t in (1, 2)]
+    for mp in maps:
+        for o in obs[:2150]:
+            mp.push(o)
+        mp.process()
+        for o in obs[2150:]:  # 50 arrivals, all legs
+            mp.push(o)
+        mp.process()
+        assert mp.n_obs == 2200
+    for a, b in zip(maps[0].layers(), maps[1].layers()):
+        np.testing.assert_array_equal(a, b)
+    X = np.array([[o.x, o.y] for o in obs if o.leg == 3])
+    y = np.array([o.rho for o in obs if o.leg == 3])
+    cfg = GpMapConfig()
+    m, s = sk_predict(cfg, X, y, grid.points())
+    np.testing.assert_allclose(maps[1].fields[3].mean_grid().ravel(), m, atol=TOL)
+
+
 def test_planner_api_matches_sklearn(grid):
     rng = np.random.default_rng(5)
     cfg = GpMapConfig()
