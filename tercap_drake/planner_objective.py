@@ -20,6 +20,9 @@ from tercap_drake.messages import StiffnessMap
 
 # ------------------------------------------------------------------------- the objective
 
+MATERN_NUS = (0.5, 1.5, 2.5)  # the Matern smoothness values with closed forms below
+
+
 def _matern(r: np.ndarray, nu: float) -> np.ndarray:
     """Unit-variance Matern of the scaled distance r = d / length_scale (in place-friendly)."""
     if nu == 0.5:

@@ -2,10 +2,13 @@
 
 Stage: configuration. ``tercap <command> --config FILE`` loads a :class:`RunConfig`; every key
 is optional and defaults to the thesis' values. Unknown keys and wrong types are errors naming
-the key (``tercap_drake.config.load_typed``). ``docs/configuration.md`` lists every key.
+the key (``tercap_drake.config.load_typed``); so are values out of range (``VALUE_RULES``, checked
+by :meth:`RunConfig.validate`: a negative noise or a zero gait period is refused before anything
+is built, instead of failing deep inside a run). ``docs/configuration.md`` lists every key.
 """
 
 import dataclasses
+import math
 
 from hardware_interface.hebi_system import HebiConfig
 from tercap_drake.config import ConfigError, load_typed
@@ -20,6 +23,88 @@ from tercap_drake.sim_robot import SimConfig
 from tercap_drake.stiffness import StiffnessExtractorConfig
 
 LOCALISATION_SOURCES = ("camera", "odometry", "truth")
+
+# Value ranges by dotted key (a list value: every element). NaN fails every rule; inf passes
+# "positive" and "non-negative" (e.g. max_rse: .inf switches that gate off).
+_RULES = {
+    "positive": lambda v: v > 0,
+    "non-negative": lambda v: v >= 0,
+    "in [0, 1]": lambda v: 0 <= v <= 1,
+    "in (0, 1)": lambda v: 0 < v < 1,
+    "at least 1": lambda v: v >= 1,
+}
+VALUE_RULES = {
+    "positive": [
+        "sim.time_step", "sim.contact.foot_resolution_hint", "sim.contact.foot_point_stiffness",
+        "gait.period", "gait.dt", "gait.lift_height", "gait.k_px", "gait.k_ptheta", "gait.max_step",
+        "gait.max_turn", "gait.stance_radius", "gait.body_height", "gait.position_tolerance",
+        "gait.heading_tolerance", "gait.touch_force",
+        "perception.camera.rate_hz", "perception.odometry.rate_hz", "perception.observer.rate_hz",
+        "perception.contact.rate_hz", "perception.contact_sensor.rate_hz",
+        "perception.contact_sensor.full_scale", "perception.contact_sensor.saturation_force",
+        "perception.efsm.rate_hz", "perception.extractor.t_k", "perception.extractor.rate_hz",
+        "perception.extractor.max_duration_factor", "perception.extractor.rigid_extension",
+        "perception.extractor.max_time_gap", "perception.extractor.max_force_jump",
+        "perception.extractor.max_displacement_jump", "perception.extractor.max_rse",
+        "perception.extractor.max_mse",
+        "mapping.length_scale", "mapping.nu", "mapping.noise", "mapping.rate_hz",
+        "planner.rate_hz", "planner.end_tolerance", "planner.planner.sigma0",
+        "planner.planner.coverage_spacing",
+    ],
+    "non-negative": [
+        "sim.kp", "sim.kd", "gait.double_support", "gait.shift_height", "gait.clearance",
+        "gait.start_delay", "gait.lift_wait", "gait.probe_speed", "gait.probe_depth", "gait.probe_stop",
+        "perception.camera.position_std", "perception.camera.rpy_std",
+        "perception.camera.position_drift", "perception.camera.rpy_drift",
+        "perception.contact.f_c", "perception.contact.f_on", "perception.contact.f_off",
+        "perception.contact.r_c", "perception.contact_sensor.noise_std",
+        "perception.extractor.rigid_min_force", "perception.extractor.buried_min_extension",
+        "perception.extractor.buried_max_loaded", "perception.extractor.stiff_ratio",
+        "mapping.cutoff_tol", "planner.travel_deadband", "planner.planner.penalty_weight",
+        "planner.planner.lane_spacing", "planner.planner.body_margin",
+        "planner.planner.distance_budget", "planner.planner.obs_tol",
+    ],
+    "in [0, 1]": ["mapping.prior_mean", "planner.planner.adaptive_floor",
+                  "planner.planner.adaptive_explore", "planner.planner.adaptive_threshold"],
+    "in (0, 1)": ["perception.extractor.peak_drop", "perception.extractor.buried_fraction",
+                  "planner.planner.cell_tol"],
+    "at least 1": ["perception.efsm.max_samples", "perception.efsm.outbox_length",
+                   "perception.extractor.min_lnd_samples", "perception.extractor.min_was_samples",
+                   "perception.extractor.min_fit_samples", "perception.extractor.outbox_length",
+                   "mapping.threads"],
+}
+
+
+def _get(cfg, key: str):
+    for part in key.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+def _nan_keys(obj, where: str = ""):
+    """Dotted keys of every NaN float in a dataclass tree."""
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            yield from _nan_keys(getattr(obj, f.name), f"{where}.{f.name}" if where else f.name)
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            yield from _nan_keys(v, f"{where}[{i}]")
+    elif isinstance(obj, float) and math.isnan(obj):
+        yield where
+
+
+def check_values(cfg) -> None:
+    """Raise ConfigError naming the first key whose value is NaN or out of its range."""
+    for key in _nan_keys(cfg):
+        raise ConfigError(f"{key}: is NaN")
+    for rule, keys in VALUE_RULES.items():
+        ok = _RULES[rule]
+        for key in keys:
+            value = _get(cfg, key)
+            for i, v in enumerate(value if isinstance(value, (list, tuple)) else [value]):
+                if not ok(v):
+                    where = f"{key}[{i}]" if isinstance(value, (list, tuple)) else key
+                    raise ConfigError(f"{where}: must be {rule}, got {v!r}")
 
 
 @dataclasses.dataclass
@@ -50,11 +135,15 @@ class RunConfig:
     hardware: HebiConfig = dataclasses.field(default_factory=HebiConfig)
 
     def validate(self) -> "RunConfig":
+        """Check names and value ranges (``ConfigError`` naming the key), then derive the
+        extractor's duration limits from the gait."""
+        check_values(self)
         if self.perception.localisation not in LOCALISATION_SOURCES:
             raise ConfigError(f"perception.localisation: '{self.perception.localisation}' is not one of "
                               f"{', '.join(LOCALISATION_SOURCES)}")
         if self.perception.contact.mode not in ("grf", "sensor"):
             raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
+        self._check_sections()
         # The extractor's duration check follows the gait's half cycle and its longest wait for
         # a landing foot (Check 2).
         g = self.gait
@@ -62,9 +151,51 @@ class RunConfig:
         self.perception.extractor.wait_allowance = g.probe_depth / g.probe_speed if g.probe_speed > 0 else 0.0
         return self
 
+    def _check_sections(self) -> None:
+        """The stages' own checks (names, cross-field rules), as ConfigErrors naming the section."""
+        from hardware_interface.hebi_system import validate_config
+        from tercap_drake.efsm import Phase
+        from tercap_drake.planner import PLANNERS
+        from tercap_drake.planner_objective import MATERN_NUS
+        checks = [("perception.contact", self.perception.contact.validate),
+                  ("planner.planner", self.planner.planner.validate)]
+        for where, check in checks:
+            try:
+                check()
+            except ConfigError:
+                raise
+            except ValueError as e:
+                raise ConfigError(f"{where}: {e}") from None
+        try:
+            validate_config(self.hardware)
+        except ConfigError as e:  # its messages say "hebi.<key>"; here the section is "hardware"
+            raise ConfigError(f"hardware.{str(e).removeprefix('hebi.')}") from None
+        if self.perception.efsm.initial_phase not in Phase.__members__:
+            raise ConfigError(f"perception.efsm.initial_phase: expected one of {', '.join(Phase.__members__)}, "
+                              f"got {self.perception.efsm.initial_phase!r}")
+        m = self.mapping
+        if m.combine not in ("bcm", "equal"):
+            raise ConfigError(f"mapping.combine: expected bcm or equal, got {m.combine!r}")
+        if m.num_legs != 6:
+            raise ConfigError(f"mapping.num_legs: the Daisy has 6 legs, got {m.num_legs}")
+        if m.latency is not None and not m.latency >= 0:
+            raise ConfigError(f"mapping.latency: must be null or non-negative, got {m.latency!r}")
+        if self.planner.kind not in PLANNERS:
+            raise ConfigError(f"planner.kind: expected one of {', '.join(PLANNERS)}, got {self.planner.kind!r}")
+        if self.planner.kind in ("cmaes", "adaptive") and m.nu not in MATERN_NUS:
+            raise ConfigError(f"mapping.nu: the CMA-ES planner's objective supports Matern nu "
+                              f"{', '.join(map(str, MATERN_NUS))}, got {m.nu!r}")
+        if len(self.perception.extractor.t_k) != 6:
+            raise ConfigError(f"perception.extractor.t_k: expected 6 values (one per leg), "
+                              f"got {len(self.perception.extractor.t_k)}")
+
 
 def load_run_config(path=None) -> RunConfig:
-    return (load_typed(RunConfig, path=path) if path else RunConfig()).validate()
+    cfg = load_typed(RunConfig, path=path) if path else RunConfig()
+    try:
+        return cfg.validate()
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}" if path else str(e)) from None
 
 
 def default_config_yaml() -> str:

@@ -1,0 +1,78 @@
+"""The run configuration (tercap_drake.run_config): values out of range are refused up front with
+one line naming the key, and the CLI reports them as a usage error."""
+
+import dataclasses
+import subprocess
+import sys
+
+import pytest
+
+from tercap_drake.config import ConfigError
+from tercap_drake.run_config import VALUE_RULES, RunConfig, _get, load_run_config
+
+
+def test_defaults_pass():
+    RunConfig().validate()
+
+
+@pytest.mark.parametrize("yaml_text, needle", [
+    ("mapping:\n  noise: -1\n", "mapping.noise: must be positive, got -1.0"),
+    ("mapping:\n  length_scale: 0\n", "mapping.length_scale: must be positive"),
+    ("gait:\n  period: 0\n", "gait.period: must be positive"),
+    ("perception:\n  extractor:\n    max_rse: .nan\n", "perception.extractor.max_rse: is NaN"),
+    ("sim:\n  kp: [1000, -1, 1000]\n", "sim.kp[1]: must be non-negative"),
+    ("perception:\n  extractor:\n    buried_fraction: 1.0\n", "perception.extractor.buried_fraction: must be in (0, 1)"),
+    ("mapping:\n  prior_mean: 1.5\n", "mapping.prior_mean: must be in [0, 1]"),
+    ("mapping:\n  threads: 0\n", "mapping.threads: must be at least 1"),
+    ("mapping:\n  combine: mean\n", "mapping.combine: expected bcm or equal"),
+    ("mapping:\n  nu: 3.0\n", "mapping.nu: the CMA-ES planner's objective supports"),
+    ("planner:\n  kind: rrt\n", "planner.kind: expected one of"),
+    ("planner:\n  planner:\n    seed: 0\n", "planner.planner: seed must be a positive integer"),
+    ("perception:\n  contact:\n    f_on: 2.0\n    f_off: 5.0\n", "perception.contact: ContactConfig: f_off"),
+    ("perception:\n  efsm:\n    initial_phase: AIR\n", "perception.efsm.initial_phase: expected one of"),
+    ("perception:\n  extractor:\n    t_k: [2000, 2000]\n", "perception.extractor.t_k: expected 6 values"),
+    ("hardware:\n  on_fault: panic\n", "hardware.on_fault: expected one of"),
+])
+def test_bad_values_name_the_key_and_the_file(tmp_path, yaml_text, needle):
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml_text)
+    with pytest.raises(ConfigError) as e:
+        load_run_config(path)
+    msg = str(e.value)
+    assert needle in msg and msg.startswith(str(path)) and "\n" not in msg
+
+
+def test_allowed_edge_values(tmp_path):
+    # inf switches a gate off; nu other than the planner's closed forms is fine for the
+    # lawnmower (the map itself uses scikit-learn's Matern); latency 0 is a valid heap delay.
+    path = tmp_path / "run.yaml"
+    path.write_text("perception:\n  extractor:\n    max_rse: .inf\nmapping:\n  nu: 3.0\n  latency: 0.0\n"
+                    "planner:\n  kind: lawnmower\n")
+    cfg = load_run_config(path)
+    assert cfg.perception.extractor.max_rse == float("inf") and cfg.mapping.nu == 3.0
+
+
+def test_every_rule_names_a_real_key_and_the_defaults_satisfy_it():
+    cfg = RunConfig()
+    for keys in VALUE_RULES.values():
+        for key in keys:
+            _get(cfg, key)  # AttributeError if a key was renamed
+    # and a rule fails when broken: set each positive scalar to 0
+    for key in VALUE_RULES["positive"]:
+        c = RunConfig()
+        *parents, leaf = key.split(".")
+        holder = _get(c, ".".join(parents)) if parents else c
+        value = getattr(holder, leaf)
+        setattr(holder, leaf, [0.0] * len(value) if isinstance(value, list) else 0.0)
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            c.validate()
+
+
+def test_cli_reports_a_bad_value_as_a_usage_error(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("mapping:\n  noise: -1\n")
+    r = subprocess.run([sys.executable, "-m", "tercap_drake.cli", "explore", "--config", str(path),
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2
+    assert "mapping.noise: must be positive" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
