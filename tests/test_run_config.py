@@ -76,3 +76,25 @@ def test_cli_reports_a_bad_value_as_a_usage_error(tmp_path):
     assert r.returncode == 2
     assert "mapping.noise: must be positive" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["explore", "--budget-m", "-5"], "argument --budget-m: must be a positive number, got -5"),
+    (["explore", "--seed", "0"], "argument --seed: must be a positive integer, got 0"),
+    (["walk", "--path", "lawnmower", "--spacing", "0"], "argument --spacing: must be a positive number"),
+    (["walk", "--duration", "-3"], "argument --duration: must be a positive number"),
+    (["walk", "--angle", "inf"], "argument --angle: must be a finite number"),
+    (["sweep", "--workers", "0"], "argument --workers: must be a positive integer"),
+    (["sweep", "--scenarios", "abc"], "argument --scenarios: expected an integer, got 'abc'"),
+    (["fit-kernel", "footfalls.csv", "--nu", "nan"], "argument --nu: must be a positive number"),
+    (["calibrate", "--footfalls", "0"], "argument --footfalls: must be a positive integer"),
+    (["hardware", "--duration", "0"], "argument --duration: must be a positive number"),
+])
+def test_cli_refuses_bad_numbers_as_usage_errors(tmp_path, capsys, argv, needle):
+    from tercap_drake.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(argv + ["--out", str(tmp_path / "out")] if argv[0] != "fit-kernel" else argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

@@ -8,7 +8,7 @@ HELP = "rebuild the per-leg stiffness scale t_k on the reference material (thesi
 
 def add_arguments(parser) -> None:
     common.add_scenario_arg(parser, "mattress")
-    parser.add_argument("--footfalls", type=int, default=225,
+    parser.add_argument("--footfalls", type=common.positive_int, default=225,
                         help="footfalls to measure after the first gait cycle (thesis: 225)")
     parser.add_argument("--scale-out", default=str(DEFAULT_SCALE_FILE),
                         help="where to write the scale the pipeline loads (default: %(default)s;"

@@ -1,11 +1,34 @@
 """Shared pieces of the ``tercap`` sub-commands: common flags, output folders, progress bars."""
 
+import argparse
+import math
 import pathlib
 import sys
 import time
 
 from tercap_drake import scenario as scn
 from tercap_drake.run_config import load_run_config
+
+
+def _number(kind, test, what):
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}")
+        if not test(v):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return v
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+# argparse types: a bad value is a usage error naming the flag (exit 2), not a traceback later
+positive_float = _number(float, lambda v: v > 0 and math.isfinite(v), "a positive number")
+finite_float = _number(float, math.isfinite, "a finite number")
+unit_float = _number(float, lambda v: 0 <= v <= 1, "in [0, 1]")
+positive_int = _number(int, lambda v: v >= 1, "a positive integer")
+nonneg_int = _number(int, lambda v: v >= 0, "a non-negative integer")
 
 
 def add_scenario_arg(parser, default: str) -> None:

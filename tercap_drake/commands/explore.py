@@ -12,11 +12,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--planner", choices=PLANNERS, default="adaptive",
                         help="cmaes (thesis objective, eq. 12), adaptive (variance weighted by the "
                              "chance of stiff ground) or lawnmower (the thesis' predetermined path)")
-    parser.add_argument("--budget-m", type=float, default=None,
+    parser.add_argument("--budget-m", type=common.positive_float, default=None,
                         help="distance to walk [m] (default: the config's planner.planner.distance_budget, "
                              "or 12 m)")
-    parser.add_argument("--seed", type=int, default=None, help="planner seed (positive integer)")
-    parser.add_argument("--duration", type=float, default=None, help="cap on simulated seconds")
+    parser.add_argument("--seed", type=common.positive_int, default=None, help="planner seed (positive integer)")
+    parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
     common.add_output_args(parser, "runs/explore", replay=False)
@@ -32,8 +32,6 @@ def run(args) -> int:
     elif not config.planner.planner.distance_budget:
         config.planner.planner.distance_budget = 12.0
     if args.seed is not None:
-        if args.seed <= 0:
-            raise SystemExit("tercap explore: --seed must be a positive integer")
         config.planner.planner.seed = args.seed
     meshcat = common.meshcat_if_asked(args)
     m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out, log_path=args.log)

@@ -11,6 +11,7 @@ import pathlib
 import numpy as np
 from sklearn.gaussian_process.kernels import Matern, WhiteKernel
 
+from tercap_drake.commands import common
 from tercap_drake.config import ConfigError
 from tercap_drake.gp_map import THESIS_LENGTH_SCALE, THESIS_NOISE, GpMapConfig, sklearn_kernel
 from tercap_drake.records import write_json
@@ -66,12 +67,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("footfalls_csv", metavar="FOOTFALLS_CSV",
                         help="footfalls.csv of a run (accepted rows with x, y, rho are used)")
     parser.add_argument("--out", metavar="JSON", help="also write the fitted values to this JSON file")
-    parser.add_argument("--nu", type=float, default=GpMapConfig.nu, help="Matern smoothness (kept fixed)")
-    parser.add_argument("--prior-mean", type=float, default=GpMapConfig.prior_mean,
+    parser.add_argument("--nu", type=common.positive_float, default=GpMapConfig.nu, help="Matern smoothness (kept fixed)")
+    parser.add_argument("--prior-mean", type=common.unit_float, default=GpMapConfig.prior_mean,
                         help="prior mean subtracted before fitting (majority terrain score)")
-    parser.add_argument("--max-points", type=int, default=1500,
+    parser.add_argument("--max-points", type=common.positive_int, default=1500,
                         help="subsample (seeded) to at most this many footfalls (the fit is O(n^3))")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the subsample and restarts")
+    parser.add_argument("--seed", type=common.nonneg_int, default=0, help="seed of the subsample and restarts")
 
 
 def format_fit(fit) -> str:

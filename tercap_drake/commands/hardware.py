@@ -16,10 +16,10 @@ def add_arguments(parser) -> None:
                         help="drive hebi-py's imitation group (18 simulated modules, no physics) instead of the robot")
     parser.add_argument("--dry-run", action="store_true",
                         help="only look the robot up and print what was found (sends no command)")
-    parser.add_argument("--duration", type=float, default=10.0, help="seconds to run (wall clock)")
+    parser.add_argument("--duration", type=common.positive_float, default=10.0, help="seconds to run (wall clock)")
     parser.add_argument("--path", default="straight",
                         help="straight | turn | square | lawnmower | FILE | stand (default: straight)")
-    parser.add_argument("--length", type=float, default=1.0, help="straight path length [m]")
+    parser.add_argument("--length", type=common.finite_float, default=1.0, help="straight path length [m]")
     common.add_scenario_arg(parser, "mattress")
     common.add_output_args(parser, "runs/hardware", replay=False)
 

@@ -10,7 +10,7 @@ HELP = "static contact experiment: observer GRFs vs Drake contact forces (thesis
 def add_arguments(parser) -> None:
     common.add_scenario_arg(parser, "flat_floor")
     common.add_output_args(parser, "runs/stand")
-    parser.add_argument("--lift", type=float, default=StaticContactConfig.lift_height,
+    parser.add_argument("--lift", type=common.positive_float, default=StaticContactConfig.lift_height,
                         help="how high the raised tripod's feet go [m]")
 
 

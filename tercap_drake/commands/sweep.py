@@ -11,6 +11,8 @@ import dataclasses
 import pathlib
 import sys
 
+from tercap_drake.commands import common
+
 HELP = "planner study over many random arenas with the fast measurement model"
 
 COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m", "recall", "rmse",
@@ -18,17 +20,17 @@ COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m",
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--scenarios", type=int, default=20, help="number of random arenas (default 20)")
-    parser.add_argument("--first-scenario", type=int, default=0, help="seed of the first arena (default 0)")
+    parser.add_argument("--scenarios", type=common.positive_int, default=20, help="number of random arenas (default 20)")
+    parser.add_argument("--first-scenario", type=common.nonneg_int, default=0, help="seed of the first arena (default 0)")
     parser.add_argument("--planners", default="cmaes,adaptive,lawnmower",
                         help="comma-separated: cmaes, adaptive, lawnmower (default: all three)")
-    parser.add_argument("--seeds", type=int, default=1, help="seeds per arena and planner (default 1)")
-    parser.add_argument("--budget-frac", type=float, default=0.5,
+    parser.add_argument("--seeds", type=common.positive_int, default=1, help="seeds per arena and planner (default 1)")
+    parser.add_argument("--budget-frac", type=common.positive_float, default=0.5,
                         help="distance budget as a fraction of the full lawnmower path (default 0.5)")
-    parser.add_argument("--checkpoints", type=int, default=10, help="map scores per run (default 10)")
-    parser.add_argument("--iterations", type=int, default=None, help="CMA-ES iterations n (default: thesis 100)")
-    parser.add_argument("--population", type=int, default=None, help="CMA-ES population p (default: thesis 10)")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (1: in this process; default 2)")
+    parser.add_argument("--checkpoints", type=common.positive_int, default=10, help="map scores per run (default 10)")
+    parser.add_argument("--iterations", type=common.positive_int, default=None, help="CMA-ES iterations n (default: thesis 100)")
+    parser.add_argument("--population", type=common.positive_int, default=None, help="CMA-ES population p (default: thesis 10)")
+    parser.add_argument("--workers", type=common.positive_int, default=2, help="worker processes (1: in this process; default 2)")
     parser.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
 
 

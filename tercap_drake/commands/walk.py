@@ -12,12 +12,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--path", default="straight",
                         help="straight | turn | square | lawnmower | FILE (waypoint YAML)")
     common.add_scenario_arg(parser, "flat_floor")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=common.positive_float, default=None,
                         help="simulated seconds (default: long enough to finish the path)")
-    parser.add_argument("--length", type=float, default=2.0, help="straight path length [m]")
-    parser.add_argument("--angle", type=float, default=90.0, help="turn angle [deg]")
-    parser.add_argument("--side", type=float, default=1.0, help="square side [m]")
-    parser.add_argument("--spacing", type=float, default=0.5, help="lawnmower lane spacing [m]")
+    parser.add_argument("--length", type=common.finite_float, default=2.0, help="straight path length [m]")
+    parser.add_argument("--angle", type=common.finite_float, default=90.0, help="turn angle [deg]")
+    parser.add_argument("--side", type=common.positive_float, default=1.0, help="square side [m]")
+    parser.add_argument("--spacing", type=common.positive_float, default=0.5, help="lawnmower lane spacing [m]")
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
     common.add_output_args(parser, "runs/walk")
