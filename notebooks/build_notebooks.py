@@ -444,8 +444,12 @@ straddle a plank edge and are carried by the plank. Coverage decides the rest: w
 0.5 m apart, as walked, even perfect labels give 0.54-0.64, and the IoU climbs as the lanes
 close up. One GP over all legs reaches 0.8 at lanes about 0.2 m apart (2.5 times the walking);
 the per-leg map (the thesis' choice, since legs perceive differently; the default) trails it by
-0.04-0.08 and reaches 0.8 only on the mixed terrain at 0.15 m. Every hidden plate is found
-(recall, in brackets, 1.0; the mixed terrain hides none) in every case.""",
+0.04-0.14 and reaches 0.8 only on the mixed terrain at 0.15 m. Every hidden plate is found
+(recall, in brackets, 1.0; the mixed terrain hides none) in every case. A physics lawnmower with
+0.2 m lanes over half the mixed terrain did not reproduce the synthetic gain (0.59 against 0.55
+for the per-leg map on the same cells; docs/simulation.md): more feet land on plank edges, and
+their readings, right for the foot but placed at its centre, widen the blobs as fast as the
+gaps close.""",
 ]
 
 # --------------------------------------------------------------------------- 05 planning
