@@ -446,10 +446,9 @@ close up. One GP over all legs reaches 0.8 at lanes about 0.2 m apart (2.5 times
 the per-leg map (the thesis' choice, since legs perceive differently; the default) trails it by
 0.04-0.14 and reaches 0.8 only on the mixed terrain at 0.15 m. Every hidden plate is found
 (recall, in brackets, 1.0; the mixed terrain hides none) in every case. A physics lawnmower with
-0.2 m lanes over half the mixed terrain did not reproduce the synthetic gain (0.59 against 0.55
-for the per-leg map on the same cells; docs/simulation.md): more feet land on plank edges, and
-their readings, right for the foot but placed at its centre, widen the blobs as fast as the
-gaps close.""",
+0.2 m lanes over the mixed terrain gains less than the synthetic one: 0.616 (per-leg) and 0.749
+(one GP) against 0.574 / 0.670 at 0.5 m (docs/simulation.md). More feet land on plank edges,
+and their readings, right for the foot but placed at its centre, widen the blobs.""",
 ]
 
 # --------------------------------------------------------------------------- 05 planning
