@@ -84,6 +84,7 @@ THESIS_LENGTH_SCALE = 0.16
 THESIS_NOISE = 0.18
 _BLAS = ThreadpoolController()
 _POOL: list = []  # one shared ThreadPoolExecutor, made on first use
+COMBINES = ("bcm", "equal")  # GpMapConfig.combine: how the per-leg layers are combined
 TILE_COLUMNS = 12  # a tile is band_rows x TILE_COLUMNS cells (144 by default), contiguous
 GATHER_BELOW = 0.8  # a tile's rows are gathered when they fill less of their span than this
 SKIP_LEVEL = 16.0  # first try at the per-row bound (x tol / n) below which rows are skipped
@@ -565,8 +566,8 @@ class StiffnessGpMap:
     """
 
     def __init__(self, cfg: GpMapConfig, grid, capacity: int = 64):
-        if cfg.combine not in ("bcm", "equal"):
-            raise ValueError(f"combine must be 'bcm' or 'equal', got {cfg.combine!r}")
+        if cfg.combine not in COMBINES:
+            raise ValueError(f"combine must be one of {COMBINES}, got {cfg.combine!r}")
         self.cfg = cfg
         self.x, self.y = np.asarray(grid.x, float), np.asarray(grid.y, float)
         n_fields = cfg.num_legs if cfg.per_leg else 1

@@ -33,7 +33,7 @@ def _matern(r: np.ndarray, nu: float) -> np.ndarray:
     if nu == 2.5:
         a = r * math.sqrt(5.0)
         return (1.0 + a + a * a / 3.0) * np.exp(-a)
-    raise ValueError(f"LocalTrace supports Matern nu 0.5, 1.5, 2.5, got {nu}")
+    raise ValueError(f"LocalTrace supports Matern nu {', '.join(map(str, MATERN_NUS))}, got {nu}")
 
 
 def _scale(nu: float, ls: float) -> float:

@@ -95,8 +95,9 @@ def _nan_keys(obj, where: str = ""):
 
 def check_values(cfg) -> None:
     """Raise ConfigError naming the first key whose value is NaN or out of its range."""
-    for key in _nan_keys(cfg):
-        raise ConfigError(f"{key}: is NaN")
+    nan = next(_nan_keys(cfg), None)
+    if nan is not None:
+        raise ConfigError(f"{nan}: is NaN")
     for rule, keys in VALUE_RULES.items():
         ok = _RULES[rule]
         for key in keys:
@@ -154,7 +155,9 @@ class RunConfig:
     def _check_sections(self) -> None:
         """The stages' own checks (names, cross-field rules), as ConfigErrors naming the section."""
         from hardware_interface.hebi_system import validate_config
+        from tercap_drake.daisy import NUM_LEGS
         from tercap_drake.efsm import Phase
+        from tercap_drake.gp_map import COMBINES
         from tercap_drake.planner import PLANNERS
         from tercap_drake.planner_objective import MATERN_NUS
         checks = [("perception.contact", self.perception.contact.validate),
@@ -174,10 +177,10 @@ class RunConfig:
             raise ConfigError(f"perception.efsm.initial_phase: expected one of {', '.join(Phase.__members__)}, "
                               f"got {self.perception.efsm.initial_phase!r}")
         m = self.mapping
-        if m.combine not in ("bcm", "equal"):
-            raise ConfigError(f"mapping.combine: expected bcm or equal, got {m.combine!r}")
-        if m.num_legs != 6:
-            raise ConfigError(f"mapping.num_legs: the Daisy has 6 legs, got {m.num_legs}")
+        if m.combine not in COMBINES:
+            raise ConfigError(f"mapping.combine: expected {' or '.join(COMBINES)}, got {m.combine!r}")
+        if m.num_legs != NUM_LEGS:
+            raise ConfigError(f"mapping.num_legs: the Daisy has {NUM_LEGS} legs, got {m.num_legs}")
         if m.latency is not None and not m.latency >= 0:
             raise ConfigError(f"mapping.latency: must be null or non-negative, got {m.latency!r}")
         if self.planner.kind not in PLANNERS:
@@ -185,8 +188,8 @@ class RunConfig:
         if self.planner.kind in ("cmaes", "adaptive") and m.nu not in MATERN_NUS:
             raise ConfigError(f"mapping.nu: the CMA-ES planner's objective supports Matern nu "
                               f"{', '.join(map(str, MATERN_NUS))}, got {m.nu!r}")
-        if len(self.perception.extractor.t_k) != 6:
-            raise ConfigError(f"perception.extractor.t_k: expected 6 values (one per leg), "
+        if len(self.perception.extractor.t_k) != NUM_LEGS:
+            raise ConfigError(f"perception.extractor.t_k: expected {NUM_LEGS} values (one per leg), "
                               f"got {len(self.perception.extractor.t_k)}")
 
 

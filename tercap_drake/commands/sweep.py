@@ -128,8 +128,6 @@ def run(args) -> int:
     bad = [p for p in planners if p not in ("cmaes", "adaptive", "lawnmower")]
     if bad or not planners:
         raise ConfigError(f"--planners: unknown {bad or planners} (choose from cmaes, adaptive, lawnmower)")
-    if args.scenarios < 1 or args.seeds < 1 or not 0 < args.budget_frac:
-        raise ConfigError("--scenarios and --seeds must be >= 1 and --budget-frac > 0")
     overrides = {k: v for k, v in (("iterations", args.iterations), ("population", args.population)) if v}
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
