@@ -75,11 +75,11 @@ def main() -> int:
     spent = {"s": 0.0, "candidates": 0}
 
     class Timed(LocalTrace):  # the planner's objective, timed inside the replans
-        def batch(self, cands):
+        def batch_flat(self, xy, legs, counts):
             t = time.perf_counter()
-            out = super().batch(cands)
+            out = super().batch_flat(xy, legs, counts)
             spent["s"] += time.perf_counter() - t
-            spent["candidates"] += len(cands)
+            spent["candidates"] += len(counts)
             return out
 
     planner_module.LocalTrace = Timed

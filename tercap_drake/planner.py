@@ -200,8 +200,7 @@ class LocalPlanner:
         """(f, Tr_w) of candidates X (P, 2 nodes): the trace after their footholds times the
         budget penalty times the arena penalty (1 + w_p e / B^2)."""
         N, out = self.nodes(X, state.pose, end, budget, excess=True)
-        walks = self.walker.walk_many(N, state)
-        tr = obj.batch([(fh.xy, fh.legs) for fh, _ in walks])
+        tr = obj.batch_flat(*self.walker.touchdowns_many(N, state))
         length = np.hypot(*np.moveaxis(np.diff(N[..., :2], axis=1), -1, 0)).sum(axis=1)
         w = self.cfg.penalty_weight
         return tr * budget_penalty(length, budget, w) * (1.0 + w * out / (budget * budget)), tr

@@ -197,20 +197,27 @@ class LocalTrace:
     def batch(self, cands) -> np.ndarray:
         """Tr_w for each candidate ``(xy, legs)`` of a list (one CMA-ES generation at a time:
         the dense algebra of all layers and candidates runs batched)."""
-        return self.trace0 + self._dtrace(cands)
+        xy = [np.asarray(xy, float).reshape(-1, 2) for xy, _ in cands]
+        legs = [np.asarray(lg, int).reshape(-1) for _, lg in cands]
+        counts = np.array([len(z) for z in xy], int)
+        if not counts.sum():
+            return np.full(len(cands), self.trace0)
+        return self.batch_flat(np.concatenate(xy), np.concatenate(legs), counts)
 
-    def _groups(self, cands):
+    def batch_flat(self, xy, legs, counts) -> np.ndarray:
+        """:meth:`batch` for footholds given flat: ``xy`` (F, 2) and ``legs`` (F,) of all
+        candidates in order, ``counts`` (P,) footholds per candidate (as
+        ``KinematicGait.touchdowns_many`` returns them)."""
+        return self.trace0 + self._dtrace(np.asarray(xy, float).reshape(-1, 2), np.asarray(legs, int), counts)
+
+    def _groups(self, xy, legs, counts):
         """Footholds of all candidates grouped by (layer, candidate): ``gid = layer P + cand``,
         sorted by it, with each one's slot in its group; None without footholds."""
-        L, P = len(self.var), len(cands)
-        xy = [np.asarray(xy, float).reshape(-1, 2) for xy, _ in cands]
-        nf = np.array([len(z) for z in xy])
-        if not nf.sum():
+        L, P = len(self.var), len(counts)
+        if not np.sum(counts):
             return None
-        xy = np.concatenate(xy)
-        leg = (np.concatenate([np.asarray(lg, int).reshape(-1) for _, lg in cands]) if self.gp.per_leg
-               else np.zeros(len(xy), int))
-        gid = leg * P + np.repeat(np.arange(P), nf)
+        leg = legs if self.gp.per_leg else np.zeros(len(xy), int)
+        gid = leg * P + np.repeat(np.arange(P), counts)
         order = np.argsort(gid, kind="stable")
         gid, xy = gid[order], xy[order]
         count = np.bincount(gid, minlength=P * L)
@@ -243,8 +250,8 @@ class LocalTrace:
         M[..., K:] *= keep[:, :, None, :]                       # weight 0 where not kept
         return M, keep.any(axis=1)
 
-    def _dtrace(self, cands) -> np.ndarray:
-        """Change of Tr_w per candidate.
+    def _dtrace(self, xy, legs, counts) -> np.ndarray:
+        """Change of Tr_w per candidate (footholds flat, as :meth:`batch_flat`).
 
         The reduction of layer l's variance on a cell c by a group's footholds Z is
         ``|Li (k(Z, c) - B k(X, c))|^2``, computed on the group's box (the union of its
@@ -256,9 +263,9 @@ class LocalTrace:
         cells outside a candidate's own box are masked to zero (each candidate's value does not
         depend on the others in the batch). The layers are then combined per cell like the
         map: with the BCM rule the layers' precision changes are summed on one canvas."""
-        L, P = len(self.var), len(cands)
+        L, P = len(self.var), len(counts)
         dtr = np.zeros(P)
-        g = self._groups(cands)
+        g = self._groups(xy, legs, counts)
         if g is None:
             return dtr
         xy, gid, count, first, slot = g
@@ -307,9 +314,13 @@ class LocalTrace:
             np.square(T, out=T)
             dv = T.sum(axis=1).reshape(P, h, wd)
             # zero outside each candidate's own box (without footholds on the layer dv is 0)
-            for gi in np.flatnonzero(partial[gstart[q]:gstart[q + 1]]).tolist():
-                c, (a, b, e, f) = gcand[gstart[q] + gi], own[gstart[q] + gi].tolist()
-                dv[c, :a], dv[c, b:], dv[c, :, :e], dv[c, :, f:] = 0.0, 0.0, 0.0, 0.0
+            gs = slice(gstart[q], gstart[q + 1])
+            if partial[gs].any():
+                a, b, e, f = own[gs].T
+                rows, cols = np.ones((P, h), bool), np.ones((P, wd), bool)
+                rows[gcand[gs]] = (np.arange(h) >= a[:, None]) & (np.arange(h) < b[:, None])
+                cols[gcand[gs]] = (np.arange(wd) >= e[:, None]) & (np.arange(wd) < f[:, None])
+                dv *= rows[:, :, None] & cols[:, None, :]
             sl = (i, slice(y0, y0 + h), slice(x0, x0 + wd))
             if not bcm:
                 old = self.var[sl]

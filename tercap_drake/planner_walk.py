@@ -17,6 +17,8 @@ from tercap_drake.messages import Path
 
 # ------------------------------------------------------------------------- kinematic gait
 
+_TRIPOD_LEGS = np.array(d.TRIPODS, int)  # legs of tripod 0 and 1
+
 @dataclasses.dataclass
 class WalkState:
     """Where the kinematic walker stands: base pose (x, y, yaw) in M, the tripod that swung
@@ -168,6 +170,33 @@ class KinematicGait:
         touch-down computation for all."""
         if self.exact:
             return [self.walk(Path.from_array(n, final=final), state) for n in node_arrays]
+        fh_all, poses, swings, bounds = self._walk_flat(node_arrays, state, final)
+        x0, y0, yaw0 = (float(v) for v in state.pose)
+        out = []
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            pz = np.vstack([[x0, y0, yaw0], poses[a:b]])
+            t = state.time + self.half_cycle_s * np.arange(b - a) + self.swing_s
+            fh = Footholds(fh_all.xy[3 * a:3 * b], fh_all.legs[3 * a:3 * b], np.repeat(t, 3), pz)
+            feet = state.feet_B if b == a else None  # (fast mode does not track the feet)
+            out.append((fh, WalkState(tuple(pz[-1]), int(swings[b - 1]) if b > a else state.swing_tripod,
+                                      feet, state.time + (b - a) * self.half_cycle_s)))
+        return out
+
+    def touchdowns_many(self, node_arrays, state: WalkState, final: bool = False):
+        """Only the touch-downs of :meth:`walk_many` (fast mode), all paths in one array: xy
+        (F, 2) in M, legs (F,) and footholds per path (P,). The planner's objective needs no
+        more, and building one ``Footholds`` per candidate costs as much as its walk."""
+        if self.exact:
+            walks = [fh for fh, _ in self.walk_many(node_arrays, state, final)]
+            return (np.concatenate([fh.xy for fh in walks]).reshape(-1, 2),
+                    np.concatenate([fh.legs for fh in walks]).astype(int), np.array([len(fh.legs) for fh in walks]))
+        fh_all, _, _, bounds = self._walk_flat(node_arrays, state, final)
+        return fh_all.xy, fh_all.legs, 3 * np.diff(bounds)
+
+    def _walk_flat(self, node_arrays, state: WalkState, final: bool):
+        """Fast-mode walks of all paths, concatenated: the touch-downs (``Footholds`` with
+        poses and clock from 0), the base pose after each half cycle (H, 3), the tripod of each
+        and the half-cycle bounds of each path (P + 1,)."""
         cfg, (x0, y0, yaw0) = self.config, (float(v) for v in state.pose)
         settling = self.settle and final
         runs = [np.array(follow_fast(n, (x0, y0, yaw0), cfg, settling), float).reshape(-1, 3)
@@ -193,20 +222,12 @@ class KinematicGait:
                                  y0 + restart(s * allst[:, 0] + c * allst[:, 1]), yaw])
         swings = np.concatenate([(state.swing_tripod + 1 + np.arange(len(r))) % 2 for r in runs]).astype(int)
         fh_all = self._footholds(np.vstack([[x0, y0, yaw0], poses]), td, swings, 0.0)
-        out = []
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            pz = np.vstack([[x0, y0, yaw0], poses[a:b]])
-            t = state.time + self.half_cycle_s * np.arange(b - a) + self.swing_s
-            fh = Footholds(fh_all.xy[3 * a:3 * b], fh_all.legs[3 * a:3 * b], np.repeat(t, 3), pz)
-            feet = state.feet_B if b == a else None  # (fast mode does not track the feet)
-            out.append((fh, WalkState(tuple(pz[-1]), int(swings[b - 1]) if b > a else state.swing_tripod,
-                                      feet, state.time + (b - a) * self.half_cycle_s)))
-        return out
+        return fh_all, poses, swings, bounds
 
     def _footholds(self, poses, td, swings, t0) -> Footholds:
         """Touch-down points in M from the end pose of each half cycle and the targets in B."""
         h = len(swings)
-        legs = np.array([d.TRIPODS[s] for s in swings], int).reshape(h, 3)
+        legs = _TRIPOD_LEGS[np.asarray(swings, int)].reshape(h, 3)
         c, s = np.cos(poses[1:, 2])[:, None], np.sin(poses[1:, 2])[:, None]
         px = np.take_along_axis(td[:, :, 0], legs, 1)
         py = np.take_along_axis(td[:, :, 1], legs, 1)

@@ -173,6 +173,27 @@ def test_walk_many_equals_single_walks():
         assert st.swing_tripod == st1.swing_tripod and fh.distance == pytest.approx(one.distance)
 
 
+@pytest.mark.parametrize("exact", [False, True])
+def test_touchdowns_many_are_walk_manys_footholds_and_score_alike(exact):
+    """The planner's lean path (flat touch-downs, ``batch_flat``) gives the same footholds as
+    ``walk_many`` and the same objective values as ``batch`` on them, bit for bit."""
+    walker, rng = KinematicGait(exact=exact), np.random.default_rng(3)
+    paths = [np.array([[0.7, 0.8, 0], [0.7 + rng.uniform(0, 0.8), 0.8 + rng.uniform(-0.5, 0.5), 0], [1.5, 1.0, 0]])
+             for _ in range(5)]
+    paths.insert(1, np.array([[0.7, 0.8, 0.0]]))  # no half cycle: no footholds
+    state = WalkState((0.7, 0.8, 0.0))
+    walks = walker.walk_many(paths, state)
+    xy, legs, counts = walker.touchdowns_many(paths, state)
+    assert counts.tolist() == [len(fh.legs) for fh, _ in walks] and counts[1] == 0
+    np.testing.assert_array_equal(xy, np.concatenate([fh.xy for fh, _ in walks]))
+    np.testing.assert_array_equal(legs, np.concatenate([fh.legs for fh, _ in walks]))
+    sc, snap = small_map(GpMapConfig(), 40, 2)
+    lt = LocalTrace(snap)
+    a = lt.batch([(fh.xy, fh.legs) for fh, _ in walks])
+    np.testing.assert_array_equal(a, lt.batch_flat(xy, legs, counts))
+    assert a[1] == lt.trace0 and np.all(np.delete(a, 1) < lt.trace0)
+
+
 def _planner(sc, snap, **kw):
     cfg = PlannerConfig(iterations=8, **kw)
     return LocalPlanner(cfg, KinematicGait(), sc.arena.size), WalkState((0.6, 1.0, 0.0)), np.array([1.4, 1.0, 0.0])
