@@ -64,9 +64,17 @@ def read_csv(path: str | pathlib.Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def read_footfalls(path: str | pathlib.Path) -> dict[str, np.ndarray]:
-    """Columns of a footfalls.csv as arrays (numbers as float, nan where empty)."""
-    rows = read_csv(path)
+def read_footfalls(path: str | pathlib.Path, required=("x", "y", "rho", "accepted")) -> dict[str, np.ndarray]:
+    """Columns of a footfalls.csv as arrays (numbers as float, nan where empty). A file
+    without one of the ``required`` columns is not a footfalls.csv: ValueError naming them
+    (other columns missing, e.g. in older logs, read as empty)."""
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in required if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"not a footfalls.csv: no column {', '.join(missing)} "
+                             f"(columns: {', '.join(reader.fieldnames or ()) or 'none'})")
+        rows = list(reader)
     out: dict[str, np.ndarray] = {}
     for c in FOOTFALL_COLUMNS:
         vals = [r.get(c, "") for r in rows]

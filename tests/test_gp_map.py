@@ -383,3 +383,7 @@ def test_fit_kernel_recovers_hyperparameters_and_cli(tmp_path, capsys):
     assert main(["fit-kernel", str(tmp_path / "missing.csv")]) == 2
     write_footfalls(tmp_path / "few.csv", X[:3], rho[:3] * 0 + 1, [True] * 3)
     assert main(["fit-kernel", str(tmp_path / "few.csv")]) == 2
+    assert "need at least 5" in capsys.readouterr().err
+    (tmp_path / "other.csv").write_text("time,leg,x,y\n0.1,0,1.0,1.0\n")  # a CSV, not a footfalls.csv
+    assert main(["fit-kernel", str(tmp_path / "other.csv")]) == 2
+    assert "not a footfalls.csv: no column rho, accepted" in capsys.readouterr().err

@@ -49,7 +49,7 @@ def fit_kernel(footfalls_csv, config: GpMapConfig | None = None, max_points: int
     ok = (ff["accepted"] == 1) & np.isfinite(ff["rho"]) & np.isfinite(X).all(axis=1)
     X, y = X[ok], ff["rho"][ok]
     if len(y) < 5:
-        raise ValueError(f"{footfalls_csv}: {len(y)} accepted footfalls with a score; need at least 5")
+        raise ValueError(f"{len(y)} accepted footfalls with a score; need at least 5")
     rng = np.random.default_rng(seed)
     use = np.sort(rng.choice(len(y), max_points, replace=False)) if len(y) > max_points else slice(None)
     kernel = (Matern(cfg.length_scale, length_scale_bounds=(0.01, 10.0), nu=cfg.nu)
