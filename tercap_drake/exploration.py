@@ -71,7 +71,11 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
         progress_ = sim.eval(sim.gait, "path_progress")
         return status[2] > 0.5 and progress_[2] > 0.5
 
-    bar = SimProgress(duration, f"explore {config.planner.kind}") if progress else None
+    def walked() -> str:
+        d = float(sim.eval(sim.planner, "planner_status")[0])
+        return f"walked {d:.1f} / {budget:.1f} m" if budget else f"walked {d:.1f} m"
+
+    bar = SimProgress(duration, f"explore {config.planner.kind}", status=walked) if progress else None
     wall0 = time.time()
     interrupted = False
     timing = {"fell": False, "sim_time_s": 0.0}

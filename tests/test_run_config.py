@@ -98,3 +98,30 @@ def test_cli_refuses_bad_numbers_as_usage_errors(tmp_path, capsys, argv, needle)
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_progress_prints_plain_lines_in_a_log_and_a_bar_on_a_terminal():
+    """Sent to a file, a long run still reports how far it is: one line per tenth of the total
+    (with the status text), none on a terminal, where the tqdm bar is shown instead."""
+    import io
+
+    from tercap_drake.commands.common import SimProgress
+
+    log = io.StringIO()
+    p = SimProgress(20.0, "explore cmaes", status=lambda: "walked 1.0 / 15.3 m", stream=log)
+    for k in range(1, 201):
+        p(0.1 * k)
+    p.close()
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 10 and p.done == 20.0
+    assert lines[0].startswith("explore cmaes: 2.0 / 20.0 sim s (10 %)") and lines[-1].endswith("walked 1.0 / 15.3 m")
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+    term = Terminal()
+    p = SimProgress(5, "sweep", stream=term, unit="runs")
+    for k in range(1, 6):
+        p(k)
+    p.close()
+    assert "/5 runs [" in term.getvalue() and "%)" not in term.getvalue()  # the bar, no lines

@@ -68,20 +68,43 @@ def meshcat_if_asked(args):
 
 
 class SimProgress:
-    """A tqdm bar over simulated time (shown on a terminal; quiet in logs and tests)."""
+    """Progress over simulated time (or over any count, ``unit``): a tqdm bar on a terminal;
+    in a log (stderr not a terminal) one plain line at every tenth of ``total_s``, so a run sent
+    to a file still says how far it is. ``status``, if given, returns a short text (e.g. the
+    distance walked) shown beside the bar (refreshed at most once a second) and in each line."""
 
-    def __init__(self, total_s: float, desc: str):
+    def __init__(self, total_s: float, desc: str, status=None, stream=None, unit: str = "sim s"):
         from tqdm import tqdm
-        self._bar = tqdm(total=round(total_s, 2), desc=desc, unit="sim s", leave=False,
-                         disable=not sys.stderr.isatty(), bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
-        self._last = 0.0
+        self._stream = stream or sys.stderr
+        self._tty = bool(getattr(self._stream, "isatty", lambda: False)())
+        f = ".1f" if unit == "sim s" else ".0f"
+        self._bar = tqdm(total=round(total_s, 2), desc=desc, unit=unit, leave=False, file=self._stream,
+                         disable=not self._tty, bar_format="{l_bar}{bar}| {n:%s}/{total:%s} %s [{elapsed}<{remaining}]{postfix}" % (f, f, unit))
+        self.desc, self.total, self.status, self._fmt, self.unit = desc, float(total_s), status, f, unit
+        self._last, self._next_line, self._next_status = 0.0, 0.1 * float(total_s), 0.0
         self.t0 = time.time()
 
     def __call__(self, t: float, total: float | None = None) -> None:
         t = round(t, 2)
-        if t > self._last:
-            self._bar.update(t - self._last)
-            self._last = t
+        if t <= self._last:
+            return
+        self._bar.update(t - self._last)
+        self._last = t
+        now = time.time()
+        if self._tty and self.status is not None and now >= self._next_status:
+            self._bar.set_postfix_str(self.status(), refresh=False)
+            self._next_status = now + 1.0
+        if not self._tty and t >= self._next_line:
+            while self._next_line <= t:
+                self._next_line += 0.1 * self.total
+            extra = f", {self.status()}" if self.status is not None else ""
+            print(f"{self.desc}: {t:{self._fmt}} / {self.total:{self._fmt}} {self.unit} ({100 * t / max(self.total, 1e-9):.0f} %), "
+                  f"{now - self.t0:.0f} s wall{extra}", file=self._stream, flush=True)
+
+    @property
+    def done(self) -> float:
+        """How far it is (sim s, or the count)."""
+        return self._last
 
     def close(self) -> None:
         self._bar.close()

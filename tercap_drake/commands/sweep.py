@@ -9,7 +9,6 @@ finish, then ``summary.json`` and ``recall_vs_distance.png``. docs/commands/swee
 
 import dataclasses
 import pathlib
-import sys
 
 from tercap_drake.commands import common
 
@@ -121,7 +120,6 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
     from tercap_drake.config import ConfigError
     from tercap_drake.records import CsvRecorder, write_json
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
@@ -135,13 +133,13 @@ def run(args) -> int:
             for a in range(args.first_scenario, args.first_scenario + args.scenarios)
             for s in range(1, args.seeds + 1) for p in planners]
     rows = []
-    bar = tqdm(total=len(jobs), desc="sweep", unit="run", disable=not sys.stderr.isatty())
+    bar = common.SimProgress(len(jobs), "sweep", unit="runs")
     with CsvRecorder(out / "sweep.csv", COLUMNS) as csv:
         def take(result):
             for row in result:
                 csv.write(row)
             rows.extend(result)
-            bar.update(1)
+            bar(bar.done + 1)
         if args.workers <= 1:
             for j in jobs:
                 take(_job(j))
