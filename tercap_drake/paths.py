@@ -90,14 +90,37 @@ class WaypointFile:
     description: str = ""
 
 
+def _csv_waypoints(path: pathlib.Path) -> list[list[float]]:
+    """Rows ``x, y[, yaw]`` of a CSV file (a first line that is not numbers is a header)."""
+    import csv
+    rows = [r for r in csv.reader(path.read_text().splitlines()) if r and any(c.strip() for c in r)]
+    out = []
+    for i, r in enumerate(rows):
+        try:
+            out.append([float(c) for c in r])
+        except ValueError:
+            if i == 0:
+                continue  # header
+            raise ConfigError(f"{path}: line {i + 1}: expected numbers x, y[, yaw], got {', '.join(r)}") from None
+    return out
+
+
 def load_waypoints(path: str | pathlib.Path, start=None) -> np.ndarray:
-    wf = load_typed(WaypointFile, path=path)
-    if not wf.waypoints:
-        raise ConfigError(f"{path}: waypoints: the list is empty")
+    """Waypoints (x, y[, yaw]) in M from a YAML file (``WaypointFile``) or a CSV file (``.csv``:
+    rows x, y[, yaw], an optional header line); the start pose, if given, goes first."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() == ".csv":
+        where, points = "row", _csv_waypoints(path)
+    else:
+        where, points = "waypoints", load_typed(WaypointFile, path=path).waypoints
+    if not points:
+        raise ConfigError(f"{path}: no waypoints (the list is empty)")
     nodes = []
-    for i, w in enumerate(wf.waypoints):
+    for i, w in enumerate(points):
         if len(w) not in (2, 3):
-            raise ConfigError(f"{path}: waypoints[{i}]: expected [x, y] or [x, y, yaw], got {w}")
+            raise ConfigError(f"{path}: {where}[{i}]: expected [x, y] or [x, y, yaw], got {w}")
+        if not all(math.isfinite(v) for v in w):
+            raise ConfigError(f"{path}: {where}[{i}]: not a finite number: {w}")
         nodes.append(list(w))
     prev = list(start) if start is not None else None
     out = []

@@ -52,3 +52,25 @@ def test_waypoint_file(tmp_path, arena):
     f.write_text("waypoint: [[1, 1]]\n")
     with pytest.raises(ConfigError, match="unknown key"):
         paths.make_path(str(f), arena)
+
+
+def test_waypoint_csv_file_and_bad_values(tmp_path, arena):
+    """A CSV of x, y[, yaw] rows (header optional) gives the same path as the YAML file; a
+    NaN, a wrong column count or a stray word is refused naming the row."""
+    y = tmp_path / "wp.yaml"
+    y.write_text("waypoints:\n  - [1.5, 2.3]\n  - [1.5, 3.0, 1.57]\n")
+    c = tmp_path / "wp.csv"
+    c.write_text("x,y,yaw\n1.5,2.3\n1.5,3.0,1.57\n\n")
+    np.testing.assert_array_equal(paths.make_path(str(c), arena).as_array(), paths.make_path(str(y), arena).as_array())
+    c.write_text("1.5,2.3\n")  # no header
+    assert paths.make_path(str(c), arena).as_array().shape == (2, 3)
+    for text, match in [("x,y\n1.0,nan\n", r"row\[0\]: not a finite number"),
+                        ("x,y\n1.0,1.0,0.0,4.0\n", r"row\[0\]: expected \[x, y\] or \[x, y, yaw\]"),
+                        ("x,y\n1.0,1.0\none,2\n", "line 3: expected numbers"),
+                        ("x,y\n", "no waypoints")]:
+        c.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            paths.make_path(str(c), arena)
+    y.write_text("waypoints:\n  - [1.5, .nan]\n")
+    with pytest.raises(ConfigError, match=r"waypoints\[0\]: not a finite number"):
+        paths.make_path(str(y), arena)

@@ -10,7 +10,7 @@ HELP = "walk a path with the tripod gait and measure the footfalls"
 
 def add_arguments(parser) -> None:
     parser.add_argument("--path", default="straight",
-                        help="straight | turn | square | lawnmower | FILE (waypoint YAML)")
+                        help="straight | turn | square | lawnmower | FILE (waypoints: YAML, or .csv rows x, y[, yaw])")
     common.add_scenario_arg(parser, "flat_floor")
     parser.add_argument("--duration", type=common.positive_float, default=None,
                         help="simulated seconds (default: long enough to finish the path)")
