@@ -37,6 +37,8 @@ class SimulationDiagram(ScenarioPipelineDiagram):
         """``config`` is a RunConfig (a bare SimConfig is accepted for robot-only diagrams)."""
         self.scenario = scenario
         self.sim_config = getattr(config, "sim", config)
+        if hasattr(config, "check_sim_step"):
+            config.check_sim_step()
         self.publish_period = publish_period
         super().__init__(config, meshcat=meshcat, perception=perception)
 

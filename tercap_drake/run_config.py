@@ -192,6 +192,19 @@ class RunConfig:
             raise ConfigError(f"perception.extractor.t_k: expected {NUM_LEGS} values (one per leg), "
                               f"got {len(self.perception.extractor.t_k)}")
 
+    def check_sim_step(self) -> None:
+        """For simulations (the hardware ignores ``sim``): the plant must step at least as
+        often as the loops that read it. A longer step holds each command for several control
+        ticks and the sampled forces repeat (a 0.05 s step walks, but reads 7x too many
+        footfalls). ConfigError naming the loop."""
+        loops = [("gait.dt", self.gait.dt)] + [
+            (f"1 / perception.{k}.rate_hz", 1.0 / getattr(self.perception, k).rate_hz)
+            for k in ("observer", "contact", "efsm")]
+        where, period = min(loops, key=lambda kv: kv[1])
+        if self.sim.time_step > period * (1 + 1e-9):
+            raise ConfigError(f"sim.time_step: {self.sim.time_step} s is longer than {where} = {period:.6g} s; "
+                              f"the plant must step at least as often as the loops that read it")
+
 
 def load_run_config(path=None) -> RunConfig:
     cfg = load_typed(RunConfig, path=path) if path else RunConfig()

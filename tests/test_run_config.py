@@ -125,3 +125,22 @@ def test_progress_prints_plain_lines_in_a_log_and_a_bar_on_a_terminal():
         p(k)
     p.close()
     assert "/5 runs [" in term.getvalue() and "%)" not in term.getvalue()  # the bar, no lines
+
+
+def test_a_plant_step_longer_than_the_loops_that_read_it_is_refused(tmp_path, capsys):
+    """sim.time_step above the gait's or perception's period: refused before anything runs
+    (the hardware, which has no plant, does not check it)."""
+    from tercap_drake.cli import main
+    cfg = RunConfig().validate()
+    cfg.check_sim_step()  # defaults: 0.004 s against 1/250 s and 1/240 s
+    cfg.sim.time_step = 0.05
+    with pytest.raises(ConfigError, match=r"sim.time_step: 0.05 s is longer than 1 / perception.observer.rate_hz = 0.004 s"):
+        cfg.check_sim_step()
+    cfg.sim.time_step, cfg.gait.dt = 0.004, 0.002
+    with pytest.raises(ConfigError, match=r"longer than gait.dt = 0.002 s"):
+        cfg.check_sim_step()
+    path = tmp_path / "step.yaml"
+    path.write_text("sim:\n  time_step: 0.05\n")
+    load_run_config(path)  # valid as a file: the hardware ignores sim
+    assert main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "sim.time_step: 0.05 s is longer than" in capsys.readouterr().err
