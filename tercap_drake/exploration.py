@@ -108,6 +108,7 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
         "planner_finished": bool(status[2] > 0.5),
         "fell": bool(timing.get("fell", False)),
         "interrupted": interrupted,
+        "error": timing.get("error"),
         "map_observations": int(smap.n_obs),
     }
     metrics.update({k: v for k, v in log.summary(after=gait.start_delay).items()})

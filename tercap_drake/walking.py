@@ -95,17 +95,27 @@ class TrajectoryRecorder:
 def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_period: float = 0.02,
               progress=None, stop_when_done: bool = True, on_sample=None, stop=None) -> dict:
     """Advance to ``duration`` (or until the path is done and the robot stood still for one half
-    cycle, or it fell, or ``stop()`` returns True). Returns timing info."""
+    cycle, or it fell, or ``stop()`` returns True). Returns timing info; if the simulation fails
+    (Drake raises in a step, or the base pose turns non-finite) it stops there with ``error``
+    set, so the caller still writes everything measured up to then."""
     simulator = sim.simulator
     t = simulator.get_context().get_time()
     wall0 = time.time()
     done_since = None
-    fell = False
+    fell, error = False, None
     half = half_cycle_time(sim.gait.config)
     while t < duration - 1e-9:
         t = min(duration, t + sample_period)
-        simulator.AdvanceTo(t)
+        try:
+            simulator.AdvanceTo(t)
+        except RuntimeError as e:  # a solver or geometry failure inside Drake
+            t = simulator.get_context().get_time()
+            error = f"the simulation failed at t = {t:.3f} s: {e}"
+            break
         s = recorder.sample()
+        if not all(math.isfinite(v) for v in s.pose):
+            error = f"the simulated base pose became non-finite at t = {t:.3f} s"
+            break
         if on_sample:
             on_sample(s)
         if progress:
@@ -121,7 +131,7 @@ def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_peri
                 break
         else:
             done_since = None
-    return {"wall_time_s": time.time() - wall0, "fell": fell, "sim_time_s": t}
+    return {"wall_time_s": time.time() - wall0, "fell": fell, "sim_time_s": t, "error": error}
 
 
 def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict:
@@ -257,6 +267,7 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
                "realtime_factor": timing["sim_time_s"] / max(timing["wall_time_s"], 1e-9)}
     metrics.update(walk_metrics(recorder, path, config.gait.start_delay))
     metrics["fell"] = timing["fell"]
+    metrics["error"] = timing.get("error")
     metrics.update(recorder.localisation_error())
     if log is not None:
         metrics.update(log.summary(after=config.gait.start_delay))

@@ -266,3 +266,43 @@ def test_square_closes(tmp_path):
     m = _walk("flat_floor", "square", tmp_path, side=side)
     assert not m["fell"]
     assert m["final_position_error_m"] <= 0.2
+
+
+@pytest.mark.parametrize("command", ["walk", "explore"])
+def test_a_failing_simulation_keeps_what_was_measured(command, tmp_path, monkeypatch, capsys):
+    """Drake raising in a step (a solver failure) stops the run there: the command exits 1
+    naming the failure, and the footfalls, trajectory, metrics (and for explore the map) up to
+    then are all written."""
+    from diagrams.simulation import SimulationDiagram
+    from tercap_drake.cli import main
+
+    class FailingSimulator:  # Drake's Simulator, failing once simulated time passes 2.5 s
+        def __init__(self, simulator):
+            self._s = simulator
+
+        def AdvanceTo(self, t):
+            if t > 2.5:
+                raise RuntimeError("discrete update failed (injected)")
+            return self._s.AdvanceTo(t)
+
+        def __getattr__(self, name):
+            return getattr(self._s, name)
+
+    build = SimulationDiagram.build
+
+    def failing_build(self):
+        diagram, simulator = build(self)
+        self.simulator = FailingSimulator(simulator)
+        return diagram, self.simulator
+    monkeypatch.setattr(SimulationDiagram, "build", failing_build)
+    out = tmp_path / "out"
+    argv = [command, "--out", str(out)] + (["--duration", "30"] if command == "explore" else [])
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "the simulation failed at t = 2.4" in err and "discrete update failed (injected)" in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["error"].startswith("the simulation failed at t = 2.4") and 2.3 < metrics["sim_time_s"] < 2.5
+    rows = (out / "footfalls.csv").read_text().splitlines()
+    assert rows[0].startswith("time,") and len((out / "trajectory.csv").read_text().splitlines()) > 100
+    if command == "explore":
+        assert (out / "map.npz").exists() and (out / "map.png").exists() and "recall" in metrics

@@ -1,5 +1,7 @@
 """``tercap explore``: the main job, closed-loop exploration with the GP map and a planner."""
 
+import sys
+
 from tercap_drake.commands import common
 from tercap_drake.records import write_json
 
@@ -45,4 +47,6 @@ def run(args) -> int:
           f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
     for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png", "replay.html"):
         print(f"  {out / name}")
-    return 1 if m["fell"] else 0
+    if m.get("error"):
+        print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
+    return 1 if m["fell"] or m.get("error") else 0

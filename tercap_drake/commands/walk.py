@@ -1,6 +1,7 @@
 """``tercap walk``: walk a path with the tripod gait on a scenario and judge the walk."""
 
 import math
+import sys
 
 from tercap_drake import paths
 from tercap_drake.commands import common
@@ -42,4 +43,6 @@ def run(args) -> int:
     print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\n"
           f"footfalls: {out / 'footfalls.csv'}\ntop view: {out / 'top_view.png'}\n"
           f"footfall map: {out / 'footfalls.png'}")
-    return 1 if metrics["fell"] else 0
+    if metrics.get("error"):
+        print(f"error: {metrics['error']} (everything measured until then is written above)", file=sys.stderr)
+    return 1 if metrics["fell"] or metrics.get("error") else 0
