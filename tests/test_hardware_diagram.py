@@ -46,3 +46,22 @@ def test_tercap_hardware_imitation_runs_logs_and_reports_its_rate(tmp_path, caps
     log = read_run_log(out / "run_log.jsonl")
     assert log.header["source"] == "hardware" and len(log) > 100 and log.X_MB is not None
     assert tercap(["replay", str(out / "run_log.jsonl"), "--out", str(tmp_path / "rep")]) == 0
+
+
+def test_tercap_hardware_without_a_robot_or_with_a_refusing_one_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    """No robot on the network, or one the hardware system refuses (here: no module info): one
+    error line naming the problem, exit 1, nothing sent, and no traceback."""
+    import hardware_interface.hebi_system as hs
+    from hardware_interface.safety import HardwareStartupError
+
+    def no_robot(cfg):
+        raise HardwareStartupError("cannot connect to the Daisy: 18 of 18 modules of family 'Daisy' not found")
+    monkeypatch.setattr(hs, "connect_daisy", no_robot)
+    assert tercap(["hardware", "--duration", "1", "--out", str(tmp_path / "a")]) == 1
+    err = capsys.readouterr().err
+    assert "tercap hardware: error: cannot connect to the Daisy: 18 of 18" in err and "--dry-run" in err
+    monkeypatch.setattr(hs, "connect_daisy", lambda cfg: make_imitation_group())  # answers no info request
+    assert tercap(["hardware", "--duration", "1", "--out", str(tmp_path / "b")]) == 1
+    assert "tercap hardware: error: " in capsys.readouterr().err
+    log = read_run_log(tmp_path / "b" / "run_log.jsonl")
+    assert [e["kind"] for e in log.events][-1] == "startup_refused" and len(log) == 0

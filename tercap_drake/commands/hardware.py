@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import sys
 import time
 
 from tercap_drake import paths
@@ -28,6 +29,7 @@ def run(args) -> int:
     from diagrams.hardware import HardwareDiagram
     from hardware_interface.dry_run import dry_run, make_imitation_group
     from hardware_interface.hebi_system import connect_daisy
+    from hardware_interface.safety import HardwareStartupError
     from hardware_interface.run_log import RunLogWriter
     from tercap_drake.messages import Path
 
@@ -41,7 +43,12 @@ def run(args) -> int:
         hw.require_module_info = False  # the imitation group answers no info request
         print("hardware: hebi-py imitation group (18 modules, commands echoed as feedback, no physics)")
     else:
-        group = connect_daisy(hw)
+        try:
+            group = connect_daisy(hw)
+        except HardwareStartupError as e:
+            print(f"tercap hardware: error: {e}\n  (`tercap hardware --dry-run` lists what the lookup sees; "
+                  f"`--imitation` runs the same loop without a robot)", file=sys.stderr)
+            return 1
         print(f"hardware: connected to {group.size} modules of family '{hw.family}'")
     # The CLI has no external pose source to connect to the camera chain's X_OP port: it runs
     # the vision-denied leg odometry (diagrams.hardware.HardwareDiagram takes a T265 source).
@@ -50,17 +57,26 @@ def run(args) -> int:
                           scenario=scenario.name, config=dataclasses.asdict(config))
     writer.write_event(0.0, "run", {"imitation": bool(args.imitation), "path": args.path})
     meshcat = common.meshcat_if_asked(args)
-    hd = HardwareDiagram(group, scenario, config, meshcat=meshcat, event_sink=writer.write_event)
-    hd.add_gait()
-    if args.path == "stand":
-        path = Path.from_array([[*scenario.start.xy, scenario.start.yaw]], id=1)
-    else:
-        path = paths.make_path(args.path, scenario, length=args.length, angle=math.pi / 2)
-    hd.add_fixed_path(path)
-    hd.add_mapper()
-    hd.add_run_logger(writer, config.perception.efsm.rate_hz)
-    _, simulator = hd.build()
-    simulator.Initialize()
+    try:
+        hd = HardwareDiagram(group, scenario, config, meshcat=meshcat, event_sink=writer.write_event)
+        hd.add_gait()
+        if args.path == "stand":
+            path = Path.from_array([[*scenario.start.xy, scenario.start.yaw]], id=1)
+        else:
+            path = paths.make_path(args.path, scenario, length=args.length, angle=math.pi / 2)
+        hd.add_fixed_path(path)
+        hd.add_mapper()
+        hd.add_run_logger(writer, config.perception.efsm.rate_hz)
+        _, simulator = hd.build()
+        simulator.Initialize()  # reads the first feedback: refuses to start on none or a bad one
+    except HardwareStartupError as e:  # nothing was sent to the modules
+        writer.write_event(0.0, "startup_refused", {"error": str(e)})
+        writer.close()
+        print(f"tercap hardware: error: {e}", file=sys.stderr)
+        return 1
+    except BaseException:
+        writer.close()
+        raise
     wall0 = time.time()
     try:
         simulator.AdvanceTo(args.duration)
