@@ -15,7 +15,7 @@ from tercap_drake import daisy as d
 from tercap_drake import paths
 from tercap_drake.messages import Path
 from tercap_drake.records import write_json
-from tercap_drake.stiffness import THESIS_T_K, save_stiffness_scale, scale_from_measurements
+from tercap_drake.stiffness import THESIS_T_K, LegScaleStats, save_stiffness_scale, scale_from_measurements
 from tercap_drake.walking import run_walk
 
 # Thesis Table 5 (per leg: mean, SD, count) for the side-by-side print.
@@ -51,7 +51,14 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
     warmup = m["warmup_s"]
     used = [x for x in log.measurements if x.time > warmup][:footfalls]
     deformable = [x for x in used if x.accepted and not x.rigid]
-    t_k, stats = scale_from_measurements(deformable, source=f"tercap calibrate on {scenario.name}")
+    try:
+        t_k, stats = scale_from_measurements(deformable, source=f"tercap calibrate on {scenario.name}")
+        error = None
+    except ValueError as e:  # a leg felt no deformable ground: no scale (e.g. a rigid scenario)
+        error = (f"{str(e).removeprefix('scale_from_measurements: ')} on '{scenario.name}' "
+                 f"({len(used)} footfalls, {sum(x.rigid for x in used)} read rigid); "
+                 f"calibrate on the reference material (the mattress)")
+        t_k, stats = None, [LegScaleStats() for _ in range(d.NUM_LEGS)]
     per_leg = []
     for leg, st in enumerate(stats):
         per_leg.append({"leg": leg, "mean": st.mean, "sd": st.sd, "min": st.min, "max": st.max,
@@ -73,6 +80,7 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
         "sim_time_s": m["sim_time_s"],
         "wall_time_s": m["wall_time_s"],
         "fell": m["fell"],
+        "error": error,
         "thesis": THESIS_TABLE5,
         "_stats": stats,
         "_measurements": used,
@@ -80,6 +88,21 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
     if out_dir:  # replaces the calibration walk's own metrics.json with the Table 5 result
         write_json(pathlib.Path(out_dir) / "metrics.json", {k: v for k, v in result.items() if not k.startswith("_")})
     return result
+
+
+MIN_PER_LEG = 5  # accepted deformable footfalls per leg before a scale replaces the pipeline's
+
+
+def scale_problem(result: dict) -> str | None:
+    """Why this calibration must not replace the scale the pipeline loads, or None."""
+    if result.get("error"):
+        return result["error"]
+    if result["fell"]:
+        return "the robot fell during the calibration walk"
+    few = [p["leg"] for p in result["per_leg"] if p["count"] < MIN_PER_LEG]
+    if few:
+        return f"legs {few} have fewer than {MIN_PER_LEG} accepted deformable footfalls"
+    return None
 
 
 def write_scale(path, result: dict):
@@ -97,7 +120,8 @@ def format_table(result: dict) -> str:
     for p, tm, ts in zip(result["per_leg"], THESIS_TABLE5["mean"], THESIS_TABLE5["sd"]):
         rows.append(f"  {p['leg']:>3} {p['mean']:8.1f} {p['sd']:7.1f} {p['sd_over_mean']:7.3f} {p['min']:8.1f}"
                     f" {p['max']:8.1f} {p['range']:7.1f} {p['count']:5d}   {tm:11.1f} {ts:9.1f}")
-    rows.append("  t_k = [" + ", ".join(f"{v:.0f}" for v in result["t_k"]) + "] N/m")
+    rows.append("  t_k = [" + ", ".join(f"{v:.0f}" for v in result["t_k"]) + "] N/m" if result["t_k"]
+                else "  t_k: none (no scale from this walk)")
     if result["rejected_by"]:
         rows.append("  rejected by: " + ", ".join(f"{k} {v}" for k, v in sorted(result["rejected_by"].items())))
     return "\n".join(rows)
@@ -113,7 +137,8 @@ def plot_scale(path_png, result: dict):
     ax.boxplot(data, positions=np.arange(d.NUM_LEGS), widths=0.5)
     ax.plot(np.arange(d.NUM_LEGS), THESIS_TABLE5["mean"], "D", color="tab:orange",
             label="thesis Table 5 mean (real Daisy)")
-    ax.plot(np.arange(d.NUM_LEGS), result["t_k"], "_", ms=22, mew=2, color="tab:blue", label="t_k (this run)")
+    if result["t_k"]:
+        ax.plot(np.arange(d.NUM_LEGS), result["t_k"], "_", ms=22, mew=2, color="tab:blue", label="t_k (this run)")
     ax.set_xticks(np.arange(d.NUM_LEGS))
     ax.set_xlabel("leg")
     ax.set_ylabel("regressed stiffness K [N/m]")

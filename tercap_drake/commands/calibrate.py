@@ -1,5 +1,7 @@
 """``tercap calibrate``: rebuild the per-leg stiffness scale t_k (thesis 5.4.4, Table 5)."""
 
+import sys
+
 from tercap_drake.commands import common
 from tercap_drake.stiffness import DEFAULT_SCALE_FILE
 
@@ -17,7 +19,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from tercap_drake.calibration import calibrate, format_table, plot_scale, write_scale
+    from tercap_drake.calibration import calibrate, format_table, plot_scale, scale_problem, write_scale
 
     scenario, config, out = common.setup(args)
     if args.footfalls < 6:
@@ -27,9 +29,15 @@ def run(args) -> int:
     config.perception.extractor.scale_file = ""
     result = calibrate(scenario, config, args.footfalls, out_dir=out, meshcat=meshcat, replay=args.replay)
     print(format_table(result))
-    write_scale(out / "stiffness_scale.yaml", result)
-    if args.scale_out:
-        print(f"stiffness scale: {write_scale(args.scale_out, result)}")
     plot_scale(out / "stiffness_scale.png", result)
     print(f"metrics: {out / 'metrics.json'}")  # written by calibrate()
-    return 1 if result["fell"] else 0
+    problem = scale_problem(result)
+    if result["t_k"]:
+        print(f"this run's scale: {write_scale(out / 'stiffness_scale.yaml', result)}")
+    if problem:  # the scale the pipeline loads is kept as it was
+        print(f"tercap calibrate: error: {problem}; {args.scale_out or 'no scale file'} left unchanged",
+              file=sys.stderr)
+        return 1
+    if args.scale_out:
+        print(f"stiffness scale: {write_scale(args.scale_out, result)}")
+    return 0
