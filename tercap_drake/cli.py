@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from tercap_drake.config import ConfigError
+from tercap_drake.daisy import UnreachableTargetError
 
 # command name -> module under tercap_drake.commands
 COMMANDS = {
@@ -62,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(_load(args.command).run(args) or 0)
     except ConfigError as e:
+        print(f"tercap {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except UnreachableTargetError as e:  # a commanded posture the legs cannot take (e.g. stand --lift 7)
         print(f"tercap {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

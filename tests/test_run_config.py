@@ -144,3 +144,12 @@ def test_a_plant_step_longer_than_the_loops_that_read_it_is_refused(tmp_path, ca
     load_run_config(path)  # valid as a file: the hardware ignores sim
     assert main(["walk", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
     assert "sim.time_step: 0.05 s is longer than" in capsys.readouterr().err
+
+
+def test_an_unreachable_posture_is_a_usage_error(tmp_path, capsys):
+    """`tercap stand --lift 7`: the raised feet cannot go 7 m up; one line names the leg and the
+    target (exit 2) before anything runs."""
+    from tercap_drake.cli import main
+    assert main(["stand", "--lift", "7", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "tercap stand: error: leg 0: foot target" in err and "beyond the 0.650 m reach" in err
