@@ -81,7 +81,8 @@ class SimProgress:
         self._bar = tqdm(total=round(total_s, 2), desc=desc, unit=unit, leave=False, file=self._stream,
                          disable=not self._tty, bar_format="{l_bar}{bar}| {n:%s}/{total:%s} %s [{elapsed}<{remaining}]{postfix}" % (f, f, unit))
         self.desc, self.total, self.status, self._fmt, self.unit = desc, float(total_s), status, f, unit
-        self._last, self._next_line, self._next_status = 0.0, 0.1 * float(total_s), 0.0
+        self._step = 0.1 * float(total_s) if total_s > 0 else math.inf  # one line per tenth
+        self._last, self._next_line, self._next_status = 0.0, self._step, 0.0
         self.t0 = time.time()
 
     def __call__(self, t: float, total: float | None = None) -> None:
@@ -96,7 +97,7 @@ class SimProgress:
             self._next_status = now + 1.0
         if not self._tty and t >= self._next_line:
             while self._next_line <= t:
-                self._next_line += 0.1 * self.total
+                self._next_line += self._step
             extra = f", {self.status()}" if self.status is not None else ""
             print(f"{self.desc}: {t:{self._fmt}} / {self.total:{self._fmt}} {self.unit} ({100 * t / max(self.total, 1e-9):.0f} %), "
                   f"{now - self.t0:.0f} s wall{extra}", file=self._stream, flush=True)
