@@ -71,16 +71,26 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
         progress_ = sim.eval(sim.gait, "path_progress")
         return status[2] > 0.5 and progress_[2] > 0.5
 
-    def walked() -> str:
-        d = float(sim.eval(sim.planner, "planner_status")[0])
-        return f"walked {d:.1f} / {budget:.1f} m" if budget else f"walked {d:.1f} m"
+    def walked_m() -> float:
+        return float(sim.eval(sim.planner, "planner_status")[0])
 
-    bar = SimProgress(duration, f"explore {config.planner.kind}", status=walked) if progress else None
+    def sim_time() -> str:
+        return f"{sim.simulator.get_context().get_time():.1f} sim s"
+
+    bar = tick = None
+    if progress and budget:  # the job ends when the budget is walked: progress in metres
+        bar = SimProgress(budget, f"explore {config.planner.kind}", status=sim_time, unit="m walked")
+
+        def tick(t, total):
+            bar(walked_m())
+    elif progress:  # no budget (until the base path ends): simulated time against the cap
+        bar = tick = SimProgress(duration, f"explore {config.planner.kind}",
+                                 status=lambda: f"walked {walked_m():.1f} m")
     wall0 = time.time()
     interrupted = False
     timing = {"fell": False, "sim_time_s": 0.0}
     try:
-        timing = run_until(sim, duration, recorder=recorder, progress=bar, stop_when_done=False,
+        timing = run_until(sim, duration, recorder=recorder, progress=tick, stop_when_done=False,
                            on_sample=lambda s: log.poll(), stop=finished)
     except KeyboardInterrupt:
         interrupted = True  # keep going: everything measured so far is written below

@@ -77,7 +77,7 @@ class SimProgress:
         from tqdm import tqdm
         self._stream = stream or sys.stderr
         self._tty = bool(getattr(self._stream, "isatty", lambda: False)())
-        f = ".1f" if unit == "sim s" else ".0f"
+        f = ".0f" if unit == "runs" else ".1f"
         self._bar = tqdm(total=round(total_s, 2), desc=desc, unit=unit, leave=False, file=self._stream,
                          disable=not self._tty, bar_format="{l_bar}{bar}| {n:%s}/{total:%s} %s [{elapsed}<{remaining}]{postfix}" % (f, f, unit))
         self.desc, self.total, self.status, self._fmt, self.unit = desc, float(total_s), status, f, unit
