@@ -8,10 +8,12 @@ spent its distance budget or finished its global path.
 Files in the output folder, written as the run goes where they can be: ``footfalls.csv``
 (per footfall), ``trajectory.csv`` (base pose); at the end (also after Ctrl-C or a fall):
 ``map.npz``, ``map.png``, ``footfalls.png``, ``replay.html`` and ``metrics.json``.
+:func:`run_explore_measurement_model` is the same loop without physics (``--measurement-model``).
 """
 
 import pathlib
 import time
+import types
 
 import numpy as np
 
@@ -134,4 +136,47 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
         if replay:
             sim.save_replay(out / replay if not pathlib.Path(replay).is_absolute() else replay)
     metrics["_sim"], metrics["_log"], metrics["_recorder"], metrics["_map"] = sim, log, recorder, smap
+    return metrics
+
+
+def run_explore_measurement_model(scenario, config, *, out_dir=None) -> dict:
+    """``tercap explore --measurement-model`` (issue 6, fast measurement mode): the same planner
+    and GP map without the physics. Footholds come from the gait's geometry along each planned
+    path, and rho is drawn from the scenario's ground truth with the noise fitted to the physics
+    runs (``measurement_model``). Returns the metrics of :func:`run_explore` (``sim_time_s`` is the
+    kinematic walk's clock) plus ``mode`` and the map's ``checkpoints``. Writes footfalls.csv,
+    map.npz, map.png, footfalls.png and leaves out replay.html and trajectory.csv, since nothing
+    is simulated."""
+    from tercap_drake.measurement_model import run_measurement_model
+    from tercap_drake.records import FOOTFALL_COLUMNS, CsvRecorder
+
+    pc = config.planner
+    budget = pc.planner.distance_budget
+    r = run_measurement_model(scenario, pc.kind, pc.planner.seed, budget, planner_cfg=pc.planner,
+                              gp_cfg=config.mapping, gait=config.gait)
+    smap, rows = r["map"], r["footfalls"]
+    log = types.SimpleNamespace(rows=rows)  # what the scoring and the plots read of a FootfallLog
+    metrics = {
+        "scenario": scenario.name, "planner": pc.kind, "seed": pc.planner.seed, "mode": "measurement_model",
+        "distance_walked_m": r["walked_m"], "distance_budget_m": budget,
+        "sim_time_s": r["time_s"], "wall_time_s": r["wall_s"],
+        "realtime_factor": r["time_s"] / max(r["wall_s"], 1e-9), "paths_planned": r["replans"],
+        "planner_finished": True, "fell": False, "interrupted": False, "error": None,
+        "map_observations": int(smap.n_obs), "footfalls": len(rows),
+        "accepted": int(sum(f["accepted"] for f in rows)),
+    }
+    metrics.update(score_run(smap, scenario, log))
+    metrics["checkpoints"] = r["rows"]
+    if out_dir:
+        out = pathlib.Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        with CsvRecorder(out / "footfalls.csv", FOOTFALL_COLUMNS) as csv:
+            for f in rows:
+                csv.write(f)
+        walked = r["poses"][:, :2]
+        write_map_outputs(out, smap, scenario, log, walked,
+                          title=f"tercap explore --measurement-model --planner {pc.kind} on {scenario.name}: "
+                                f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
+        footfall_map(out / "footfalls.png", scenario, rows, walked,
+                     title=f"Footfalls on {scenario.name} ({pc.kind}, measurement model)")
     return metrics

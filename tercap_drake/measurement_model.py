@@ -214,7 +214,10 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
     planner sees the same noise stream on the same arena. The map is scored (whole arena) each
     time the distance walked crosses ``k budget_m / checkpoints`` and at the end. Returns
     ``{"rows": [...], "walked_m", "footholds", "replans", "wall_s", "map": StiffnessMap}``;
-    each row has ``checkpoint_m, distance_m, recall, rmse, iou_stiff, false_positive_blobs``."""
+    each row has ``checkpoint_m, distance_m, recall, rmse, iou_stiff, false_positive_blobs``.
+    Also ``footfalls`` (one dict per foothold measured: time, leg, sequence, x, y, rho (nan if
+    rejected), accepted), ``poses`` (the base poses walked, (N, 3)) and ``time_s`` (the
+    kinematic walk's clock at the last foothold)."""
     t0 = time.perf_counter()
     # Every run stops at budget_m walked; single-path planners get their path with 1 m to
     # spare (a path's walk is a little shorter than its length: the follower cuts corners).
@@ -230,7 +233,7 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
     model = MeasurementModel(sc, mm_cfg, seed=seed)
     state, walked, n_fh, replans = WalkState(start), 0.0, 0, 0
     marks = [budget_m * (k + 1) / checkpoints for k in range(checkpoints)]
-    rows, all_xy = [], []
+    rows, all_xy, footfalls, poses = [], [], [], [np.array([start])]
 
     def record(mark, dist):
         gmap.process()
@@ -257,7 +260,11 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
                 if accepted[i]:
                     gmap.push(Observation(float(fh.time[i]), int(fh.legs[i]), float(fh.xy[i, 0]),
                                           float(fh.xy[i, 1]), float(rho[i]), n_fh))
+                footfalls.append({"time": float(fh.time[i]), "leg": int(fh.legs[i]), "sequence": n_fh,
+                                  "x": float(fh.xy[i, 0]), "y": float(fh.xy[i, 1]),
+                                  "rho": float(rho[i]) if accepted[i] else math.nan, "accepted": int(accepted[i])})
                 n_fh += 1
+            poses.append(fh.poses[j + 1:j + 2])
             walked += float(d)
             while marks and walked >= marks[0] - 1e-9:
                 record(marks.pop(0), walked)
@@ -270,4 +277,6 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
         record(m, walked)
     return {"rows": rows, "walked_m": walked, "footholds": n_fh, "replans": replans,
             "wall_s": time.perf_counter() - t0, "map": gmap.snapshot(),
-            "foothold_xy": np.concatenate(all_xy) if all_xy else np.zeros((0, 2))}
+            "foothold_xy": np.concatenate(all_xy) if all_xy else np.zeros((0, 2)),
+            "footfalls": footfalls, "poses": np.concatenate(poses),
+            "time_s": footfalls[-1]["time"] if footfalls else 0.0}

@@ -110,3 +110,32 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert set(summary["planners"]) == {"cmaes", "adaptive", "lawnmower"} and summary["arenas"] == 2
     assert summary["planners"]["cmaes"]["runs"] == 2 and "cmaes_vs_lawnmower" in summary["paired"]
     assert (tmp_path / "recall_vs_distance.png").stat().st_size > 10_000
+
+
+def test_explore_measurement_model_end_to_end(tmp_path, capsys):
+    """`tercap explore --measurement-model`: the issue's metrics keys, the footfalls it wrote are
+    the ones the map holds and read the ground truth under them, and nothing simulated is
+    written. Flags that need the physics are refused."""
+    from tercap_drake.cli import main
+    from tercap_drake.records import read_footfalls
+    out = tmp_path / "mm"
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text("planner:\n  planner:\n    iterations: 5\n")  # a short CMA-ES keeps the test fast
+    assert main(["explore", "--measurement-model", "--scenario", "mixed_terrain", "--budget-m", "4",
+                 "--planner", "cmaes", "--config", str(cfg), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    for k in ("scenario", "planner", "seed", "distance_walked_m", "sim_time_s", "wall_time_s", "realtime_factor",
+              "footfalls", "accepted", "objects", "recall", "false_positive_blobs", "iou_stiff"):
+        assert k in m, k
+    assert m["mode"] == "measurement_model" and m["planner"] == "cmaes" and 3.5 <= m["distance_walked_m"] <= 4.2  # corners cut
+    ff = read_footfalls(out / "footfalls.csv")
+    assert len(ff["x"]) == m["footfalls"] and int(ff["accepted"].sum()) == m["accepted"] == m["map_observations"]
+    sc = scn.load_scenario("mixed_terrain")
+    acc = ff["accepted"] == 1
+    stiff = stiff_at(sc, np.column_stack([ff["x"], ff["y"]])[acc])  # truth under the foot centre
+    rho = ff["rho"][acc]
+    assert stiff.sum() >= 5 and np.mean(rho[stiff] < 0.5) > 0.9 and np.mean(rho[~stiff] > 0.5) > 0.95
+    assert (out / "map.npz").exists() and (out / "map.png").exists() and (out / "footfalls.png").exists()
+    assert not (out / "replay.html").exists() and not (out / "trajectory.csv").exists()
+    assert main(["explore", "--measurement-model", "--log", "x.jsonl", "--out", str(out)]) == 2
+    assert "--log: not with --measurement-model" in capsys.readouterr().err

@@ -21,6 +21,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
+    parser.add_argument("--measurement-model", action="store_true",
+                        help="skip the physics: footholds from the gait geometry along each planned path, "
+                             "rho drawn from the scenario's ground truth with the physics runs' noise "
+                             "(seconds instead of minutes; for planner studies, see `tercap sweep`)")
     common.add_output_args(parser, "runs/explore", replay=False)
 
 
@@ -35,6 +39,8 @@ def run(args) -> int:
         config.planner.planner.distance_budget = 12.0
     if args.seed is not None:
         config.planner.planner.seed = args.seed
+    if args.measurement_model:
+        return _run_measurement_model(args, scenario, config, out)
     meshcat = common.meshcat_if_asked(args)
     m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out, log_path=args.log)
     for k in ("_sim", "_log", "_recorder", "_map"):
@@ -50,3 +56,21 @@ def run(args) -> int:
     if m.get("error"):
         print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
     return 1 if m["fell"] or m.get("error") else 0
+
+
+def _run_measurement_model(args, scenario, config, out) -> int:
+    from tercap_drake.config import ConfigError
+    from tercap_drake.exploration import run_explore_measurement_model
+    unused = [f for f, v in (("--meshcat", args.meshcat), ("--log", args.log), ("--duration", args.duration)) if v]
+    if unused:
+        raise ConfigError(f"{', '.join(unused)}: not with --measurement-model (nothing is simulated)")
+    m = run_explore_measurement_model(scenario, config, out_dir=out)
+    write_json(out / "metrics.json", m)
+    found = sum(o["found"] for o in m["objects"])
+    print(f"explored {scenario.name} with {m['planner']} (measurement model, no physics): walked "
+          f"{m['distance_walked_m']:.1f} m in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned")
+    print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"
+          f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
+    for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png"):
+        print(f"  {out / name}")
+    return 0
