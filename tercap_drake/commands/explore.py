@@ -45,14 +45,8 @@ def run(args) -> int:
     m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out, log_path=args.log)
     for k in ("_sim", "_log", "_recorder", "_map"):
         m.pop(k)
-    write_json(out / "metrics.json", m)
-    found = sum(o["found"] for o in m["objects"])
-    print(f"explored {scenario.name} with {m['planner']}: walked {m['distance_walked_m']:.1f} m in "
-          f"{m['sim_time_s']:.0f} s simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})")
-    print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"
-          f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
-    for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png", "replay.html"):
-        print(f"  {out / name}")
+    _report(m, out, f"with {m['planner']}: walked {m['distance_walked_m']:.1f} m in {m['sim_time_s']:.0f} s "
+                    f"simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})", "replay.html")
     if m.get("error"):
         print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
     return 1 if m["fell"] or m.get("error") else 0
@@ -65,12 +59,17 @@ def _run_measurement_model(args, scenario, config, out) -> int:
     if unused:
         raise ConfigError(f"{', '.join(unused)}: not with --measurement-model (nothing is simulated)")
     m = run_explore_measurement_model(scenario, config, out_dir=out)
+    _report(m, out, f"with {m['planner']} (measurement model, no physics): walked {m['distance_walked_m']:.1f} m "
+                    f"in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned")
+    return 0
+
+
+def _report(m: dict, out, how: str, *extra_files: str) -> None:
+    """Write metrics.json and print the run's summary and files."""
     write_json(out / "metrics.json", m)
     found = sum(o["found"] for o in m["objects"])
-    print(f"explored {scenario.name} with {m['planner']} (measurement model, no physics): walked "
-          f"{m['distance_walked_m']:.1f} m in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned")
+    print(f"explored {m['scenario']} {how}")
     print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"
           f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
-    for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png"):
+    for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png", *extra_files):
         print(f"  {out / name}")
-    return 0
