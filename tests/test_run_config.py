@@ -153,3 +153,18 @@ def test_an_unreachable_posture_is_a_usage_error(tmp_path, capsys):
     assert main(["stand", "--lift", "7", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "tercap stand: error: leg 0: foot target" in err and "beyond the 0.650 m reach" in err
+
+
+@pytest.mark.parametrize("argv", [["explore", "--measurement-model", "--budget-m", "1"],
+                                  ["sweep", "--scenarios", "1", "--planners", "lawnmower", "--workers", "1"],
+                                  ["walk"], ["stand"]])
+def test_an_output_folder_that_cannot_be_made_is_a_usage_error(tmp_path, capsys, argv):
+    """--out naming a file (or a folder under one): one line, exit 2, and the file untouched."""
+    from tercap_drake.cli import main
+    blocker = tmp_path / "afile"
+    blocker.write_text("not a folder")
+    assert main(argv + ["--out", str(blocker)]) == 2
+    assert f"--out {blocker}: exists and is not a folder" in capsys.readouterr().err
+    assert main(argv + ["--out", str(blocker / "sub")]) == 2
+    assert "cannot create the folder (Not a directory)" in capsys.readouterr().err
+    assert blocker.read_text() == "not a folder"

@@ -7,6 +7,7 @@ import sys
 import time
 
 from tercap_drake import scenario as scn
+from tercap_drake.config import ConfigError
 from tercap_drake.run_config import load_run_config
 
 
@@ -52,9 +53,19 @@ def setup(args):
     """Scenario, run config and output folder from the common flags."""
     scenario = scn.load_scenario(args.scenario)
     config = load_run_config(getattr(args, "config", None))
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    return scenario, config, out
+    return scenario, config, make_out_dir(args.out)
+
+
+def make_out_dir(path) -> pathlib.Path:
+    """The output folder, created if needed; ConfigError (a usage error) if it cannot be."""
+    out = pathlib.Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ConfigError(f"--out {out}: exists and is not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"--out {out}: cannot create the folder ({e.strerror})") from None
+    return out
 
 
 def meshcat_if_asked(args):

@@ -6,6 +6,7 @@ import time
 
 import yaml
 
+from tercap_drake.commands import common
 from tercap_drake.config import ConfigError, load_typed
 from tercap_drake.records import write_json
 
@@ -51,8 +52,7 @@ def run(args) -> int:
     name = args.scenario or log.header.get("scenario") or ""
     scenario = scn.load_scenario(name) if name and (name in scn.available_scenarios() or pathlib.Path(name).is_file()) else None
     grid = scn.map_grid(scenario if scenario is not None else scn.Scenario())
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = common.make_out_dir(args.out)
     rep = ReplayDiagram(log, config, grid)
     _, simulator = rep.build()
     simulator.Initialize()

@@ -127,8 +127,7 @@ def run(args) -> int:
     if bad or not planners:
         raise ConfigError(f"--planners: unknown {bad or planners} (choose from cmaes, adaptive, lawnmower)")
     overrides = {k: v for k, v in (("iterations", args.iterations), ("population", args.population)) if v}
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = common.make_out_dir(args.out)
     jobs = [(a, p, s, args.budget_frac, args.checkpoints, overrides)
             for a in range(args.first_scenario, args.first_scenario + args.scenarios)
             for s in range(1, args.seeds + 1) for p in planners]
