@@ -44,7 +44,8 @@ def _check(value, tp, where: str) -> None:
         raise ConfigError(errors[0] if errors else f"{where}: unexpected value {value!r}")
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping for {_type_name(tp)}, got {value!r}")
+            where_ = f"{where}: " if where else ""  # the top level has no key
+            raise ConfigError(f"{where_}expected a mapping of keys for {_type_name(tp)}, got {value!r}")
         hints = typing.get_type_hints(tp)
         known = [f.name for f in dataclasses.fields(tp)]
         for key, v in value.items():

@@ -168,3 +168,14 @@ def test_an_output_folder_that_cannot_be_made_is_a_usage_error(tmp_path, capsys,
     assert main(argv + ["--out", str(blocker / "sub")]) == 2
     assert "cannot create the folder (Not a directory)" in capsys.readouterr().err
     assert blocker.read_text() == "not a folder"
+
+
+def test_a_file_that_is_not_a_mapping_says_so_once(tmp_path):
+    path = tmp_path / "run.yaml"
+    path.write_text("hello\n")
+    with pytest.raises(ConfigError) as e:
+        load_run_config(path)
+    assert str(e.value) == f"{path}: expected a mapping of keys for RunConfig, got 'hello'"
+    path.write_text("sim: 3\n")
+    with pytest.raises(ConfigError, match=r"run.yaml: sim: expected a mapping of keys for SimConfig, got 3$"):
+        load_run_config(path)
