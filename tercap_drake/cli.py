@@ -62,10 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(_load(args.command).run(args) or 0)
-    except ConfigError as e:
-        print(f"tercap {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except UnreachableTargetError as e:  # a commanded posture the legs cannot take (e.g. stand --lift 7)
+    except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take
         print(f"tercap {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -68,6 +68,14 @@ def make_out_dir(path) -> pathlib.Path:
     return out
 
 
+def run_status(metrics: dict) -> int:
+    """Exit status of a simulated run: 1 if the robot fell or the simulation failed (the error
+    is printed on stderr; everything measured until then was written), else 0."""
+    if metrics.get("error"):
+        print(f"error: {metrics['error']} (everything measured until then is written above)", file=sys.stderr)
+    return 1 if metrics["fell"] or metrics.get("error") else 0
+
+
 def meshcat_if_asked(args):
     if getattr(args, "meshcat", False) or getattr(args, "replay", None):
         from diagrams.simulation import make_meshcat

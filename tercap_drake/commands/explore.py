@@ -1,7 +1,5 @@
 """``tercap explore``: the main job, closed-loop exploration with the GP map and a planner."""
 
-import sys
-
 from tercap_drake.commands import common
 from tercap_drake.records import write_json
 
@@ -47,9 +45,7 @@ def run(args) -> int:
         m.pop(k)
     _report(m, out, f"with {m['planner']}: walked {m['distance_walked_m']:.1f} m in {m['sim_time_s']:.0f} s "
                     f"simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})", "replay.html")
-    if m.get("error"):
-        print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
-    return 1 if m["fell"] or m.get("error") else 0
+    return common.run_status(m)
 
 
 def _run_measurement_model(args, scenario, config, out) -> int:

@@ -53,37 +53,31 @@ def run(args) -> int:
     # The CLI has no external pose source to connect to the camera chain's X_OP port: it runs
     # the vision-denied leg odometry (diagrams.hardware.HardwareDiagram takes a T265 source).
     config.perception.localisation = "odometry"
-    writer = RunLogWriter(out / "run_log.jsonl", source="hardware", rate_hz=config.perception.efsm.rate_hz,
-                          scenario=scenario.name, config=dataclasses.asdict(config))
-    writer.write_event(0.0, "run", {"imitation": bool(args.imitation), "path": args.path})
-    meshcat = common.meshcat_if_asked(args)
-    try:
-        hd = HardwareDiagram(group, scenario, config, meshcat=meshcat, event_sink=writer.write_event)
-        hd.add_gait()
-        if args.path == "stand":
-            path = Path.from_array([[*scenario.start.xy, scenario.start.yaw]], id=1)
-        else:
-            path = paths.make_path(args.path, scenario, length=args.length, angle=math.pi / 2)
-        hd.add_fixed_path(path)
-        hd.add_mapper()
-        hd.add_run_logger(writer, config.perception.efsm.rate_hz)
-        _, simulator = hd.build()
-        simulator.Initialize()  # reads the first feedback: refuses to start on none or a bad one
-    except HardwareStartupError as e:  # nothing was sent to the modules
-        writer.write_event(0.0, "startup_refused", {"error": str(e)})
-        writer.close()
-        print(f"tercap hardware: error: {e}", file=sys.stderr)
-        return 1
-    except BaseException:
-        writer.close()
-        raise
-    wall0 = time.time()
-    try:
-        simulator.AdvanceTo(args.duration)
-    except KeyboardInterrupt:
-        print("interrupted: the modules stop within one command lifetime; the log is kept")
-    finally:
-        writer.close()
+    with RunLogWriter(out / "run_log.jsonl", source="hardware", rate_hz=config.perception.efsm.rate_hz,
+                      scenario=scenario.name, config=dataclasses.asdict(config)) as writer:
+        writer.write_event(0.0, "run", {"imitation": bool(args.imitation), "path": args.path})
+        meshcat = common.meshcat_if_asked(args)
+        try:
+            hd = HardwareDiagram(group, scenario, config, meshcat=meshcat, event_sink=writer.write_event)
+            hd.add_gait()
+            if args.path == "stand":
+                path = Path.from_array([[*scenario.start.xy, scenario.start.yaw]], id=1)
+            else:
+                path = paths.make_path(args.path, scenario, length=args.length, angle=math.pi / 2)
+            hd.add_fixed_path(path)
+            hd.add_mapper()
+            hd.add_run_logger(writer, config.perception.efsm.rate_hz)
+            _, simulator = hd.build()
+            simulator.Initialize()  # reads the first feedback: refuses to start on none or a bad one
+        except HardwareStartupError as e:  # nothing was sent to the modules
+            writer.write_event(0.0, "startup_refused", {"error": str(e)})
+            print(f"tercap hardware: error: {e}", file=sys.stderr)
+            return 1
+        wall0 = time.time()
+        try:
+            simulator.AdvanceTo(args.duration)
+        except KeyboardInterrupt:
+            print("interrupted: the modules stop within one command lifetime; the log is kept")
     wall = time.time() - wall0
     ctx = hd.robot.GetMyContextFromRoot(simulator.get_context())
     status = hd.robot.status(ctx)

@@ -1,7 +1,6 @@
 """``tercap walk``: walk a path with the tripod gait on a scenario and judge the walk."""
 
 import math
-import sys
 
 from tercap_drake import paths
 from tercap_drake.commands import common
@@ -43,6 +42,4 @@ def run(args) -> int:
     print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\n"
           f"footfalls: {out / 'footfalls.csv'}\ntop view: {out / 'top_view.png'}\n"
           f"footfall map: {out / 'footfalls.png'}")
-    if metrics.get("error"):
-        print(f"error: {metrics['error']} (everything measured until then is written above)", file=sys.stderr)
-    return 1 if metrics["fell"] or metrics.get("error") else 0
+    return common.run_status(metrics)
