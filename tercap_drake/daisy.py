@@ -26,6 +26,8 @@ import dataclasses
 
 import numpy as np
 
+from tercap_drake import daisy_kernels as _k
+
 NUM_LEGS = 6
 JOINTS_PER_LEG = 3
 NUM_JOINTS = NUM_LEGS * JOINTS_PER_LEG
@@ -121,6 +123,21 @@ def leg_fk(leg: int, q_leg: np.ndarray) -> np.ndarray:
     """p_BF: foot (sphere centre) of one leg in the body frame."""
     p_L = leg_fk_in_leg_frame(q_leg, SIDES[leg])
     return mount_position(leg) + _rot_z(MOUNT_ANGLES[leg] + q_leg[0]) @ p_L
+
+
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def tibia_rotation(leg: int, q_leg: np.ndarray) -> np.ndarray:
+    """R_BT: orientation of the tibia body in B (the model's tibia frame is aligned with B at
+    q = 0; J1 turns about z, J2 and J3 about the leg's side axis, models/daisy/daisy.sdf)."""
+    y_axis = _rot_z(MOUNT_ANGLES[leg])[:, 1]
+    side = SIDES[leg]
+    return (_axis_rotation([0.0, 0.0, 1.0], q_leg[0]) @ _axis_rotation(side * y_axis, q_leg[1])
+            @ _axis_rotation(-side * y_axis, q_leg[2]))
 
 
 def leg_jacobian(leg: int, q_leg: np.ndarray) -> np.ndarray:
@@ -327,92 +344,34 @@ def gravity_torques(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
     return np.concatenate([leg_gravity_torques(i, q[leg_slice(i)], g_B) for i in range(NUM_LEGS)])
 
 
-# --------------------------------------------------------------------------- vectorised (all legs)
+# --------------------------------------------------------------------------- all legs at once
 # The same geometry as the per-leg functions above, on all six legs at once: the gait controller
-# and the observer call these at 240-250 Hz, where per-leg Python loops would dominate the cost.
+# and the observer call these at 240-250 Hz, so they run compiled (tercap_drake.daisy_kernels).
 
-def _planar_all(q: np.ndarray):
-    q = np.asarray(q, float).reshape(NUM_LEGS, 3)
-    th2 = SIDES * q[:, 1]
-    th23 = SIDES * (q[:, 1] - q[:, 2])
-    return q, th2, th23
+def _q18(q) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(q, float).reshape(NUM_JOINTS))
 
 
 def foot_jacobians_all(q: np.ndarray) -> np.ndarray:
-    """Per-leg 3x3 foot Jacobians (6x3x3), vectorised; equals ``foot_jacobians``."""
-    q, th2, th23 = _planar_all(q)
-    l1, l2 = LINK_LENGTHS
-    x = l1 * np.cos(th2) + l2 * np.cos(th23)
-    y = -SIDES * FOOT_LATERAL
-    psi = MOUNT_ANGLES + q[:, 0]
-    c, s = np.cos(psi), np.sin(psi)
-    dx2 = SIDES * (-l1 * np.sin(th2) - l2 * np.sin(th23))
-    dz2 = SIDES * (-l1 * np.cos(th2) - l2 * np.cos(th23))
-    dx3 = SIDES * l2 * np.sin(th23)
-    dz3 = SIDES * l2 * np.cos(th23)
-    J = np.zeros((NUM_LEGS, 3, 3))
-    J[:, 0, 0] = -s * x - c * y
-    J[:, 1, 0] = c * x - s * y
-    J[:, 0, 1], J[:, 1, 1], J[:, 2, 1] = c * dx2, s * dx2, dz2
-    J[:, 0, 2], J[:, 1, 2], J[:, 2, 2] = c * dx3, s * dx3, dz3
-    return J
+    """Per-leg 3x3 foot Jacobians (6x3x3); equals ``foot_jacobians``."""
+    return _k.foot_jacobians(_q18(q), MOUNT_ANGLES, SIDES, *LINK_LENGTHS, FOOT_LATERAL)
 
 
 def inverse_kinematics_clamped(p_BF: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised clamped IK for all legs: (18 joint angles, per-leg bool 'was clamped').
+    """Clamped IK for all legs: (18 joint angles, per-leg bool 'was clamped').
 
     Same branch and clamping rules as ``leg_ik(..., clamp=True)``; the flags say which legs'
     targets had to be pulled back onto the workspace or the joint limits.
     """
-    p_BF = np.asarray(p_BF, float).reshape(NUM_LEGS, 3)
-    l1, l2 = LINK_LENGTHS
-    mounts = MOUNT_RADII[:, None] * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES), np.zeros(6)])
-    rel = p_BF - mounts
-    ca, sa = np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES)
-    px = ca * rel[:, 0] + sa * rel[:, 1]
-    py = -sa * rel[:, 0] + ca * rel[:, 1]
-    pz = rel[:, 2]
-    dlat = -SIDES * FOOT_LATERAL
-    rho_min = 0.05
-    r2 = px ** 2 + py ** 2
-    r2_min = dlat ** 2 + rho_min ** 2
-    clamped = r2 < r2_min
-    scale = np.where(clamped, np.sqrt(r2_min / np.maximum(r2, 1e-12)), 1.0)
-    px, py = px * scale, py * scale
-    r2 = np.maximum(px ** 2 + py ** 2, r2_min)
-    rho = np.sqrt(r2 - dlat ** 2)
-    q1 = np.arctan2(py, px) - np.arctan2(dlat, rho)
-    h = SHOULDER_HEIGHT - pz
-    dist = np.hypot(rho, h)
-    reach_max, reach_min = (l1 + l2) * 0.999, 0.08
-    target = np.clip(dist, reach_min, reach_max)
-    clamped |= target != dist
-    f = target / np.maximum(dist, 1e-12)
-    rho, h, dist = rho * f, h * f, target
-    phi = np.arccos(np.clip((dist ** 2 - l1 ** 2 - l2 ** 2) / (2 * l1 * l2), -1.0, 1.0))
-    th2 = np.arctan2(h, rho) - np.arctan2(l2 * np.sin(phi), l1 + l2 * np.cos(phi))
-    th23 = th2 + phi
-    q2 = SIDES * th2
-    q3 = q2 - SIDES * th23
-    q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
-    q = np.column_stack([q1, q2, q3]).ravel()
-    lo, hi = POSITION_LIMITS_LOWER, POSITION_LIMITS_UPPER
-    out = (q < lo) | (q > hi)
-    clamped |= out.reshape(NUM_LEGS, 3).any(axis=1)
-    return np.clip(q, lo, hi), clamped
+    p = np.ascontiguousarray(np.asarray(p_BF, float).reshape(NUM_LEGS, 3))
+    return _k.inverse_kinematics_clamped(p, MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL,
+                                         SHOULDER_HEIGHT, POSITION_LIMITS_LOWER, POSITION_LIMITS_UPPER)
 
 
 def foot_positions_all(q: np.ndarray) -> np.ndarray:
-    """p_BF for all feet (6x3), vectorised; equals ``foot_positions``."""
-    q, th2, th23 = _planar_all(q)
-    l1, l2 = LINK_LENGTHS
-    x = l1 * np.cos(th2) + l2 * np.cos(th23)
-    y = -SIDES * FOOT_LATERAL
-    z = SHOULDER_HEIGHT - l1 * np.sin(th2) - l2 * np.sin(th23)
-    psi = MOUNT_ANGLES + q[:, 0]
-    c, s = np.cos(psi), np.sin(psi)
-    mounts = MOUNT_RADII[:, None] * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES), np.zeros(6)])
-    return mounts + np.column_stack([c * x - s * y, s * x + c * y, z])
+    """p_BF for all feet (6x3); equals ``foot_positions``."""
+    return _k.foot_positions(_q18(q), MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL,
+                             SHOULDER_HEIGHT)
 
 
 def _body_mass_table():
@@ -431,46 +390,10 @@ _BODY_MASS, _BODY_COM = _body_mass_table()
 
 
 def gravity_torques_all(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
-    """Generalized gravity force on all 18 joints, vectorised; equals ``gravity_torques``.
+    """Generalized gravity force on all 18 joints; equals ``gravity_torques``.
 
     With S_j the mass-weighted centre of everything joint j carries and M_j its mass, the torque
     about axis a_j through c_j is ``a_j . ((S_j - M_j c_j) x g)``.
     """
-    q, th2, th23 = _planar_all(q)
-    g_B = np.asarray(g_B, float)
-    l1 = LINK_LENGTHS[0]
-    psi = MOUNT_ANGLES + q[:, 0]
-    c, s = np.cos(psi), np.sin(psi)
-    mounts = MOUNT_RADII[:, None] * np.column_stack([np.cos(MOUNT_ANGLES), np.sin(MOUNT_ANGLES), np.zeros(6)])
-
-    def to_B(p):  # yawed leg frame -> B
-        return mounts + np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1], p[:, 2]])
-
-    def rot_xz(p, t, px, pz):  # rotate about +y through (px, pz) by angle t (x -> -z for t > 0)
-        dx, dz = p[:, 0] - px, p[:, 2] - pz
-        ct, st = np.cos(t), np.sin(t)
-        return np.column_stack([px + ct * dx + st * dz, p[:, 1], pz - st * dx + ct * dz])
-
-    com1 = _BODY_COM[:, 0]
-    com2 = rot_xz(_BODY_COM[:, 1], th2, 0.0, SHOULDER_HEIGHT)
-    ex, ez = l1 * np.cos(th2), SHOULDER_HEIGHT - l1 * np.sin(th2)
-    rel = _BODY_COM[:, 2] - np.array([l1, 0.0, SHOULDER_HEIGHT])
-    ct, st = np.cos(th23), np.sin(th23)
-    com3 = np.column_stack([ex + ct * rel[:, 0] + st * rel[:, 2], rel[:, 1], ez - st * rel[:, 0] + ct * rel[:, 2]])
-    m1, m2, m3 = _BODY_MASS[:, 0:1], _BODY_MASS[:, 1:2], _BODY_MASS[:, 2:3]
-    S3 = m3 * to_B(com3)
-    S2 = m2 * to_B(com2) + S3
-    S1 = m1 * to_B(com1) + S2
-    M3, M2, M1 = m3, m2 + m3, m1 + m2 + m3
-    y_axis = np.column_stack([-s, c, np.zeros(6)])
-    axes = (np.tile([0.0, 0.0, 1.0], (NUM_LEGS, 1)), SIDES[:, None] * y_axis, -SIDES[:, None] * y_axis)
-    pivots = (mounts, to_B(np.tile([0.0, 0.0, SHOULDER_HEIGHT], (NUM_LEGS, 1))),
-              to_B(np.column_stack([ex, np.zeros(6), ez])))
-    tau = np.empty((NUM_LEGS, 3))
-    gx, gy, gz = g_B
-    for j, (S, M) in enumerate(((S1, M1), (S2, M2), (S3, M3))):
-        r = S - M * pivots[j]  # (r x g) . a, written out: np.cross costs more than the rest
-        a = axes[j]
-        tau[:, j] = (a[:, 0] * (r[:, 1] * gz - r[:, 2] * gy) + a[:, 1] * (r[:, 2] * gx - r[:, 0] * gz)
-                     + a[:, 2] * (r[:, 0] * gy - r[:, 1] * gx))
-    return tau.ravel()
+    return _k.gravity_torques(_q18(q), np.asarray(g_B, float), MOUNT_ANGLES, MOUNT_RADII, SIDES,
+                              LINK_LENGTHS[0], SHOULDER_HEIGHT, _BODY_MASS, _BODY_COM)

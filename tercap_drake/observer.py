@@ -30,6 +30,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from tercap_drake import daisy as d
+from tercap_drake.daisy_kernels import foot_forces as foot_forces_kernel
 
 GRAVITY_M = np.array([0.0, 0.0, -d.GRAVITY])
 SINGULAR_DET = 1e-6  # m^3; the nominal stance has |det J| ~ 0.03
@@ -76,23 +77,20 @@ class LegDynamics:
         return tau[self._vi]
 
 
-def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray, tau_a=None) -> np.ndarray:
+def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray, tau_a=None, J=None) -> np.ndarray:
     """F_B (6x3): ground force on each foot in B from joint torques (eq. 2, gravity removed,
-    and the legs' own inertial torques ``tau_a`` (18) when given)."""
+    and the legs' own inertial torques ``tau_a`` (18) when given). ``J``: the foot Jacobians,
+    when the caller has them already."""
     q = np.asarray(q, float)
     tau = np.asarray(tau, float)
     if tau_a is not None:
         tau = tau - np.asarray(tau_a, float)
     g_B = np.asarray(R_MB, float).T @ GRAVITY_M
-    J = d.foot_jacobians_all(q)
-    rhs = (tau + d.gravity_torques_all(q, g_B)).reshape(d.NUM_LEGS, 3, 1)
+    J = d.foot_jacobians_all(q) if J is None else J
+    rhs = np.ascontiguousarray(tau + d.gravity_torques_all(q, g_B))
     # A stretched or folded leg (|det J| ~ 0) cannot tell its foot force from its torques: its
     # row is NaN (read as "no contact" downstream) instead of a huge, meaningless number.
-    ok = np.abs(np.linalg.det(J)) > SINGULAR_DET
-    F = np.full((d.NUM_LEGS, 3), np.nan)
-    if np.any(ok):
-        F[ok] = -np.linalg.solve(np.transpose(J[ok], (0, 2, 1)), rhs[ok])[..., 0]
-    return F
+    return foot_forces_kernel(J, rhs, SINGULAR_DET)
 
 
 def observe(q, v, tau, X_MB: RigidTransform, tau_a=None):
@@ -105,7 +103,7 @@ def observe(q, v, tau, X_MB: RigidTransform, tau_a=None):
     J = d.foot_jacobians_all(q)
     v_BF = np.einsum("lij,lj->li", J, v.reshape(d.NUM_LEGS, 3))
     p_MF = p_BF @ R.T + X_MB.translation()
-    return p_BF, p_MF, v_BF, foot_forces(q, tau, R, tau_a)
+    return p_BF, p_MF, v_BF, foot_forces(q, tau, R, tau_a, J)
 
 
 class EndEffectorStateObserver(LeafSystem):
