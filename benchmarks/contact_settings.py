@@ -1,77 +1,164 @@
-"""Contact settings benchmark: foot sinkage accuracy vs plant speed (issue: foundation, item 5).
+"""Contact settings benchmark: choose the simulation's contact settings by what the pipeline
+reads, and say how fast each is (issue "Physics at real time", item 1).
 
-For each (time step, foot resolution_hint) it measures the static sinkage of a Daisy foot under
-the tripod-stance load on every material preset (tercap_drake.sinkage), compares it with a fine
-reference (hint 0.005 m, dt 0.5 ms), and times the full robot plant alone (no pipeline: a
-posture sequence replayed open loop on the mattress, the most expensive preset). The default
-settings in SimConfig are the fastest row whose sinkage stays within 10% on every preset.
+Every candidate setting is measured against a fine reference on four things:
+
+1. ``sinkage``: static sinkage of a foot (ball + shank) under the tripod-stance load on every
+   material preset (tercap_drake.sinkage), against the fine reference (the model's sphere at a
+   5 mm hint, dt 0.5 ms). Criterion: soft presets within 5 % relative, rigid presets within
+   1 mm absolute (no footfall reading can tell half a millimetre on a plank apart).
+2. ``stiffness``: the per-leg regressed stiffness K a walking robot measures on the mattress
+   (the calibration lawnmower, ``--footfalls`` footfalls after the warm-up, per-leg mean of the
+   accepted deformable ones), against the previous defaults (sphere at 5 mm, dt 4 ms) walking
+   the same path. Criterion: every leg's mean within 5 %.
+3. ``calls``: the extractor's stiff/soft calls (rho < 0.5) on the mixed-terrain lawnmower
+   (``--mixed-seconds`` simulated), footfall by footfall (matched by leg and sequence number)
+   against the previous defaults. Criterion: no call changes away from material borders.
+4. ``plant_rtf``: the plant alone replaying the previous defaults' own mattress walk (the
+   same commands for every candidate), realtime factor on this machine.
+
+``chosen`` is the fastest candidate meeting all criteria. Candidates: the model's sphere and
+cylinder (``primitive``) at 5, 12.5 and 25 mm hints, the soft-ground contact meshes (``mesh``,
+tercap_drake.foot_mesh) and point contact. The reference walks take a few minutes each.
 
     python benchmarks/contact_settings.py [--quick] > contact_settings.json
 """
 
 import argparse
-import itertools
+import dataclasses
 import json
 import sys
 import time
 
+import numpy as np
+
+PRESETS = ["floor", "plank", "plate", "foam", "mattress"]
+CANDIDATES = {
+    "primitive_5mm": dict(foot_geometry="primitive", foot_resolution_hint=0.005),
+    "primitive_12.5mm": dict(foot_geometry="primitive", foot_resolution_hint=0.0125),
+    "primitive_25mm": dict(foot_geometry="primitive", foot_resolution_hint=0.025),
+    "mesh": dict(foot_geometry="mesh", foot_resolution_hint=0.005),
+    "point": dict(model="point"),
+}
+REFERENCE = "primitive_5mm"
 
 
-def plant_rtf(time_step: float, hint: float, approx: str, sim_seconds: float) -> float:
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
+def run_config(contact: dict):
+    from tercap_drake.run_config import RunConfig
+    cfg = RunConfig()
+    cfg.sim.contact = dataclasses.replace(cfg.sim.contact, **contact)
+    return cfg.validate()
 
-    from diagrams.simulation import SimulationDiagram
+
+def sinkage(contact: dict) -> dict:
+    from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage
+    kw = dict(resolution_hint=contact.get("foot_resolution_hint", 0.005),
+              foot_geometry=contact.get("foot_geometry", "mesh"), contact_model=contact.get("model", "hydroelastic"))
+    return {m: foot_sinkage(m, TRIPOD_LOAD_N, **kw).sinkage_m for m in PRESETS}
+
+
+def mattress_walk(contact: dict, footfalls: int, log_commands: bool = False):
+    """Per-leg mean K on the calibration path, and (optionally) the gait's commands."""
     from tercap_drake import scenario as scn
-    from tercap_drake import sim_robot, terrain
-    from tercap_drake.static_contact import StaticContactConfig, posture_trajectory
-
+    from tercap_drake.calibration import calibrate
     sc = scn.load_scenario("mattress")
-    cfg = sim_robot.SimConfig(time_step=time_step, discrete_contact_approximation=approx,
-                              contact=terrain.ContactConfig(foot_resolution_hint=hint))
-    T, K, _ = posture_trajectory(StaticContactConfig(settle_time=0.3, window=0.2, move_time=0.4))
-    sim = SimulationDiagram(sc, cfg)
-    src = sim.builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(T, K), 1))
-    sim.connect_desired_state(src.get_output_port())
-    _, simulator = sim.build()
-    simulator.Initialize()
-    t = min(sim_seconds, T[-1])
-    w0 = time.perf_counter()
-    simulator.AdvanceTo(t)
-    return t / (time.perf_counter() - w0)
+    r = calibrate(sc, run_config(contact), footfalls=footfalls, progress=False)
+    return {"per_leg_mean_K": [p["mean"] for p in r["per_leg"]], "acceptance_rate": r["acceptance_rate"],
+            "per_leg_sd_over_mean": [p["sd_over_mean"] for p in r["per_leg"]], "fell": r["fell"],
+            "wall_time_s": r["wall_time_s"], "sim_time_s": r["sim_time_s"]}
+
+
+def mixed_walk(contact: dict, seconds: float) -> dict:
+    from tercap_drake import paths
+    from tercap_drake import scenario as scn
+    from tercap_drake.walking import run_walk
+    sc = scn.load_scenario("mixed_terrain")
+    m = run_walk(sc, run_config(contact), paths.make_path("lawnmower", sc), path_name="lawnmower",
+                 duration=seconds, progress=False)
+    rows = {(r["leg"], r["sequence"]): r for r in m["_log"].rows if r["accepted"]}
+    return {"rows": rows, "classification_accuracy": m.get("classification_accuracy"),
+            "efsm_complete_fraction": m.get("efsm_complete_fraction"), "fell": m["fell"],
+            "realtime_factor": m["realtime_factor"]}
+
+
+def compare_calls(ref_rows: dict, rows: dict) -> dict:
+    both = sorted(set(ref_rows) & set(rows))
+    flips = [k for k in both if (ref_rows[k]["rho"] < 0.5) != (rows[k]["rho"] < 0.5)]
+    interior = [k for k in flips if not ref_rows[k].get("truth_border")]
+    return {"matched": len(both), "changed": len(flips), "changed_away_from_borders": len(interior),
+            "changes": [{"leg": k[0], "sequence": k[1], "x": ref_rows[k]["x"], "y": ref_rows[k]["y"],
+                         "rho_reference": ref_rows[k]["rho"], "rho": rows[k]["rho"],
+                         "border": bool(ref_rows[k].get("truth_border"))} for k in flips]}
+
+
+def recorded_commands(seconds: float):
+    """The previous defaults' gait commands walking straight on the mattress."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+    from walking import closed_loop  # noqa: E402  (the walking benchmark's closed loop)
+    _, _, t, v, cfg, _ = closed_loop("mattress", seconds, replay=False)
+    return t, v
+
+
+def plant_rtf(contact: dict, seconds: float, commands) -> float:
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+    from walking import plant_only  # noqa: E402
+    return plant_only("mattress", seconds, *commands, run_config(contact).sim)[0]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer settings (for a smoke run)")
-    ap.add_argument("--approximation", default="lagged")
-    ap.add_argument("--tolerance", type=float, default=0.10)
+    ap.add_argument("--quick", action="store_true", help="shorter walks (a smoke run, not a verdict)")
+    ap.add_argument("--footfalls", type=int, default=150)
+    ap.add_argument("--mixed-seconds", type=float, default=70.0)
+    ap.add_argument("--plant-seconds", type=float, default=8.0)
+    ap.add_argument("--candidates", default=",".join(CANDIDATES))
     args = ap.parse_args(argv)
+    if args.quick:
+        args.footfalls, args.mixed_seconds, args.plant_seconds = 36, 15.0, 3.0
+    names = [REFERENCE] + [n for n in args.candidates.split(",") if n != REFERENCE]
+    t0 = time.time()
     from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage
-
-    presets = ["floor", "plank", "plate", "foam", "mattress"]
-    ref = {m: foot_sinkage(m, TRIPOD_LOAD_N, time_step=0.0005, resolution_hint=0.005,
-                           approximation=args.approximation).sinkage_m for m in presets}
-    steps = [0.001, 0.002] if args.quick else [0.0005, 0.001, 0.002, 0.004]
-    hints = [0.0125, 0.025] if args.quick else [0.005, 0.0125, 0.025, 0.05]
-    rows = []
-    for dt, hint in itertools.product(steps, hints):
-        err = {}
-        for m in presets:
-            s = foot_sinkage(m, TRIPOD_LOAD_N, time_step=dt, resolution_hint=hint,
-                             approximation=args.approximation).sinkage_m
-            err[m] = abs(s - ref[m]) / ref[m]
-        rtf = plant_rtf(dt, hint, args.approximation, sim_seconds=2.0)
-        rows.append({"time_step_s": dt, "resolution_hint_m": hint,
-                     "sinkage_rel_error": err, "max_sinkage_rel_error": max(err.values()),
-                     "plant_realtime_factor": rtf})
-        print(f"dt {dt} hint {hint}: max sinkage error {max(err.values()):.3f}, plant RTF {rtf:.2f}",
-              file=sys.stderr)
-    ok = [r for r in rows if r["max_sinkage_rel_error"] <= args.tolerance]
-    chosen = max(ok, key=lambda r: r["plant_realtime_factor"]) if ok else None
-    print(json.dumps({"approximation": args.approximation, "reference": {"time_step_s": 0.0005,
-                      "resolution_hint_m": 0.005, "sinkage_m": ref},
-                      "tolerance": args.tolerance, "settings": rows, "chosen": chosen}, indent=2))
+    fine = {m: foot_sinkage(m, TRIPOD_LOAD_N, time_step=0.0005, resolution_hint=0.005,
+                            foot_geometry="primitive").sinkage_m for m in PRESETS}
+    from tercap_drake.scenario import load_material_presets
+    rigid = {m for m, mat in load_material_presets().items() if mat.rigid}
+    commands = recorded_commands(args.plant_seconds)
+    out, ref = {}, {}
+    for name in names:
+        contact = CANDIDATES[name]
+        print(f"{name}: sinkage ...", file=sys.stderr, flush=True)
+        s = sinkage(contact)
+        print(f"{name}: mattress walk ...", file=sys.stderr, flush=True)
+        walk = mattress_walk(contact, args.footfalls)
+        print(f"{name}: mixed-terrain walk ...", file=sys.stderr, flush=True)
+        mixed = mixed_walk(contact, args.mixed_seconds)
+        rtf = plant_rtf(contact, args.plant_seconds, commands)
+        if name == REFERENCE:
+            ref = {"walk": walk, "mixed": mixed}
+        k_err = [k / r - 1 for k, r in zip(walk["per_leg_mean_K"], ref["walk"]["per_leg_mean_K"])]
+        calls = compare_calls(ref["mixed"]["rows"], mixed["rows"])
+        soft_err = {m: s[m] / fine[m] - 1 for m in PRESETS if m not in rigid}
+        rigid_err = {m: s[m] - fine[m] for m in PRESETS if m in rigid}
+        ok = {"soft_sinkage_within_5pc": all(abs(e) <= 0.05 for e in soft_err.values()),
+              "rigid_sinkage_within_1mm": all(abs(e) <= 0.001 for e in rigid_err.values()),
+              "per_leg_K_within_5pc": all(abs(e) <= 0.05 for e in k_err),
+              "calls_unchanged_away_from_borders": calls["changed_away_from_borders"] == 0,
+              "no_fall": not (walk["fell"] or mixed["fell"])}
+        out[name] = {"contact": contact, "sinkage_m": s, "soft_sinkage_rel_error": soft_err,
+                     "rigid_sinkage_abs_error_m": rigid_err, "mattress_walk": walk, "per_leg_K_rel_error": k_err,
+                     "mixed_terrain": {k: v for k, v in mixed.items() if k != "rows"}, "calls": calls,
+                     "plant_rtf": rtf, "criteria": ok, "passes": all(ok.values())}
+        print(f"{name}: plant RTF {rtf:.2f}, K error {np.round(k_err, 3).tolist()}, calls changed "
+              f"{calls['changed']} ({calls['changed_away_from_borders']} away from borders), passes {all(ok.values())}",
+              file=sys.stderr, flush=True)
+    passing = [n for n in names if out[n]["passes"]]
+    chosen = max(passing, key=lambda n: out[n]["plant_rtf"]) if passing else None
+    print(json.dumps({"reference": REFERENCE, "fine_sinkage_reference": {"time_step_s": 0.0005, "resolution_hint_m": 0.005,
+                                                                         "sinkage_m": fine},
+                      "criteria": "soft sinkage and per-leg K within 5 %, rigid sinkage within 1 mm, "
+                                  "stiff/soft calls unchanged away from material borders",
+                      "footfalls": args.footfalls, "mixed_seconds": args.mixed_seconds, "settings": out,
+                      "chosen": chosen, "wall_time_s": time.time() - t0}, indent=2, default=float))
     return 0
 
 

@@ -1,15 +1,24 @@
-"""Walking benchmark: the closed loop's realtime factor against the plant alone (issue: gait).
+"""Walking benchmark: the closed loop's realtime factor against the plant alone and against the
+previous contact defaults, all measured in the same run.
 
-The closed loop is the simulated Daisy + observer + tripod gait controller walking straight on
-the mattress. The plant-only run replays the very commands the controller sent (zero-order hold
-at the controller's rate) open loop into the same plant, so the difference is the cost of the
-pipeline's Python systems. Runs are interleaved and medians reported (the machine's speed
-drifts between identical runs).
+1. ``closed_loop``: the main job's pipeline (``tercap explore``: simulated Daisy, observer,
+   contact estimation, EFSM, stiffness extractor, GP mapper, CMA-ES planner replanning, tripod
+   gait, trajectory and footfall recording, Meshcat replay recording) for ``--seconds`` of
+   simulated time on ``--scenario``. The commands the gait sent are logged.
+2. ``plant_only``: the same commands replayed open loop (zero-order hold at the gait's rate) into
+   the plant with the current defaults: what the physics alone costs.
+3. ``reference_plant``: the same commands into the plant with the previous defaults (time step
+   4 ms, the foot and shank as Drake's tessellated sphere and cylinder at a 5 mm hint).
 
-    python benchmarks/walking.py [--seconds 6] [--repeats 3] > walking.json
+``python_share`` is the fraction of the closed loop's wall time not spent in the plant:
+``1 - wall(plant_only) / wall(closed_loop)`` (the Python stages and their glue). Each case runs
+``--repeats`` times, interleaved, and medians are reported (the machine's speed drifts).
+
+    python benchmarks/walking.py --scenario majority_mattress > walking.json
 """
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -18,31 +27,40 @@ import time
 import numpy as np
 
 
-def closed_loop(seconds: float, scenario_name: str):
+def closed_loop(scenario_name: str, seconds: float, replay: bool = True):
     from pydrake.systems.primitives import VectorLogSink
 
-    from diagrams.simulation import SimulationDiagram
-    from tercap_drake import paths
+    from diagrams.simulation import SimulationDiagram, make_meshcat
     from tercap_drake import scenario as scn
+    from tercap_drake.footfall_log import FootfallLog
     from tercap_drake.run_config import RunConfig
+    from tercap_drake.walking import TrajectoryRecorder, run_until
 
     sc = scn.load_scenario(scenario_name)
-    cfg = RunConfig()
-    sim = SimulationDiagram(sc, cfg.sim)
-    gait = sim.add_gait(cfg.gait)
-    sim.add_fixed_path(paths.make_path("straight", sc, length=3.0))
+    cfg = RunConfig().validate()
+    meshcat = make_meshcat() if replay else None
+    sim = SimulationDiagram(sc, cfg, meshcat=meshcat, perception=True)
+    gait = sim.add_gait()
+    sim.add_mapper()
+    sim.add_planner()
     log = sim.builder.AddSystem(VectorLogSink(36, cfg.gait.dt))
     sim.builder.Connect(gait.GetOutputPort("desired_state"), log.get_input_port())
     sim.build()
     sim.simulator.Initialize()
+    sim.start_recording()
+    recorder = TrajectoryRecorder(sim)
+    footfalls = FootfallLog(sim)
     w0 = time.perf_counter()
-    sim.simulator.AdvanceTo(seconds)
+    run_until(sim, seconds, recorder=recorder, stop_when_done=False, on_sample=lambda s: footfalls.poll())
     wall = time.perf_counter() - w0
+    status = sim.eval(sim.planner, "planner_status")
     data = log.FindLog(sim.simulator.get_context())
-    return seconds / wall, data.sample_times().copy(), data.data().copy(), cfg
+    info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(footfalls.rows),
+            "accepted": int(sum(r["accepted"] for r in footfalls.rows))}
+    return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 
 
-def plant_only(seconds: float, scenario_name: str, times, values, cfg) -> float:
+def plant_only(scenario_name: str, seconds: float, times, values, sim_config) -> tuple[float, float]:
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
@@ -50,34 +68,64 @@ def plant_only(seconds: float, scenario_name: str, times, values, cfg) -> float:
     from tercap_drake import scenario as scn
 
     sc = scn.load_scenario(scenario_name)
-    sim = SimulationDiagram(sc, cfg.sim)
-    traj = PiecewisePolynomial.ZeroOrderHold(np.append(times, times[-1] + cfg.gait.dt),
-                                             np.hstack([values, values[:, -1:]]))
+    sim = SimulationDiagram(sc, sim_config)
+    dt = times[1] - times[0]
+    traj = PiecewisePolynomial.ZeroOrderHold(np.append(times, times[-1] + dt), np.hstack([values, values[:, -1:]]))
     src = sim.builder.AddSystem(TrajectorySource(traj))
     sim.connect_desired_state(src.get_output_port())
     sim.build()
     sim.simulator.Initialize()
     w0 = time.perf_counter()
     sim.simulator.AdvanceTo(seconds)
-    return seconds / (time.perf_counter() - w0)
+    wall = time.perf_counter() - w0
+    return seconds / wall, wall
+
+
+def reference_sim_config(sim_config):
+    """The previous defaults: 4 ms step, tessellated primitives at a 5 mm hint."""
+    contact = dataclasses.replace(sim_config.contact, foot_geometry="primitive", foot_resolution_hint=0.005)
+    return dataclasses.replace(sim_config, time_step=0.004, contact=contact)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=6.0, help="simulated seconds per run")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--scenario", default="mattress")
+    ap.add_argument("--scenario", default="majority_mattress")
+    ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per run (>= 20 s of walking "
+                    "after the gait's start delay)")
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--no-replay", action="store_true", help="closed loop without the Meshcat replay recording")
     args = ap.parse_args(argv)
-    closed, plant = [], []
+    runs = {"closed_loop": [], "plant_only": [], "reference_plant": []}
+    walls = {k: [] for k in runs}
     for i in range(args.repeats):
-        rtf, t, v, cfg = closed_loop(args.seconds, args.scenario)
-        closed.append(rtf)
-        plant.append(plant_only(args.seconds, args.scenario, t, v, cfg))
-        print(f"run {i}: closed loop {closed[-1]:.3f}, plant only {plant[-1]:.3f}", file=sys.stderr)
-    c, p = statistics.median(closed), statistics.median(plant)
-    print(json.dumps({"closed_loop_rtf": c, "plant_only_rtf": p, "time_step_s": cfg.sim.time_step,
-                      "ratio": c / p, "scenario": args.scenario, "sim_seconds": args.seconds,
-                      "closed_loop_runs": closed, "plant_only_runs": plant}, indent=2))
+        rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay)
+        runs["closed_loop"].append(rtf)
+        walls["closed_loop"].append(wall)
+        for key, sim_cfg in (("plant_only", cfg.sim), ("reference_plant", reference_sim_config(cfg.sim))):
+            r, w = plant_only(args.scenario, args.seconds, t, v, sim_cfg)
+            runs[key].append(r)
+            walls[key].append(w)
+        print(f"run {i}: closed loop {runs['closed_loop'][-1]:.3f}, plant only {runs['plant_only'][-1]:.3f}, "
+              f"reference plant {runs['reference_plant'][-1]:.3f} ({info})", file=sys.stderr)
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    shares = [1.0 - p / c for p, c in zip(walls["plant_only"], walls["closed_loop"])]
+    out = {
+        "closed_loop_rtf": med["closed_loop"],
+        "plant_only_rtf": med["plant_only"],
+        "reference_plant_rtf": med["reference_plant"],
+        "speedup_vs_reference": med["closed_loop"] / med["reference_plant"],
+        "plant_speedup_vs_reference": med["plant_only"] / med["reference_plant"],
+        "python_share": statistics.median(shares),
+        "scenario": args.scenario,
+        "sim_seconds": args.seconds,
+        "walking_seconds": args.seconds - cfg.gait.start_delay,
+        "replay_recording": not args.no_replay,
+        "time_step_s": cfg.sim.time_step,
+        "foot_geometry": cfg.sim.contact.foot_geometry,
+        "closed_loop": info,
+        "runs": runs,
+    }
+    print(json.dumps(out, indent=2))
     return 0
 
 

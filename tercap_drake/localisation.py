@@ -102,9 +102,11 @@ def camera_noise(config: TrackingCameraConfig, k: int, drift: np.ndarray):
     """Sample k of the camera error: returns (new drift (6), total error (6) = drift + white).
 
     The drift random walk advances from sample k-1 to k (not at k = 0, the first sample)."""
+    drift = np.array(drift, float)
+    if not (config.position_std or config.position_drift or any(config.rpy_std) or any(config.rpy_drift)):
+        return drift, drift.copy()  # an ideal camera (the default): no random numbers to draw
     rng = np.random.default_rng([int(config.seed), _CAMERA_STREAM, int(k)])
     n = rng.standard_normal(12)
-    drift = np.array(drift, float)
     if k > 0:
         rate = np.concatenate([[config.position_drift] * 3, config.rpy_drift])
         drift = drift + rate * np.sqrt(1.0 / config.rate_hz) * n[6:]

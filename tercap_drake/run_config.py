@@ -142,6 +142,10 @@ class RunConfig:
         if self.perception.localisation not in LOCALISATION_SOURCES:
             raise ConfigError(f"perception.localisation: '{self.perception.localisation}' is not one of "
                               f"{', '.join(LOCALISATION_SOURCES)}")
+        from tercap_drake.terrain import FOOT_GEOMETRIES
+        if self.sim.contact.foot_geometry not in FOOT_GEOMETRIES:
+            raise ConfigError(f"sim.contact.foot_geometry: '{self.sim.contact.foot_geometry}' is not one of "
+                              f"{', '.join(FOOT_GEOMETRIES)}")
         if self.perception.contact.mode not in ("grf", "sensor"):
             raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
         self._check_sections()

@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.geometry import ProximityProperties
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
@@ -24,6 +25,7 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
 
 from tercap_drake import daisy as d
 from tercap_drake import daisy_model
@@ -57,48 +59,57 @@ class RobotHandles:
     chassis_geometries: list
     joint_q_index: np.ndarray    # plant q index of each model joint
     joint_v_index: np.ndarray
+    soft_foot_geometries: list = dataclasses.field(default_factory=list)  # the feet in soft ground (or [])
 
     @property
     def leg_of_geometry(self) -> dict:
-        return {g: leg for leg, gs in enumerate(zip(self.foot_geometries, self.shank_geometries)) for g in gs}
+        out = {g: leg for leg, gs in enumerate(zip(self.foot_geometries, self.shank_geometries)) for g in gs}
+        out.update({g: leg for leg, g in enumerate(self.soft_foot_geometries)})
+        return out
 
 
-class PlantStateAdapter(LeafSystem):
-    """Plant state and actuation -> the robot block's measured outputs (what HEBI reports)."""
+class ChassisPose(LeafSystem):
+    """Plant state -> ``X_WB``, the chassis pose (ground truth; read by the simulated tracking
+    camera at its rate, not every tick)."""
 
-    def __init__(self, plant, q_index: np.ndarray, v_index: np.ndarray):
+    def __init__(self, plant):
         super().__init__()
-        self._nq, self._nv = plant.num_positions(), plant.num_velocities()
-        self._qi, self._vi = np.asarray(q_index), np.asarray(v_index) + self._nq
-        self._state = self.DeclareVectorInputPort("plant_state", self._nq + self._nv)
-        self._act = self.DeclareVectorInputPort("actuation", d.NUM_JOINTS)
-        st = {self._state.ticket()}
-        self.DeclareVectorOutputPort("q", d.NUM_JOINTS, self.CalcQ, prerequisites_of_calc=st)
-        self.DeclareVectorOutputPort("v", d.NUM_JOINTS, self.CalcV, prerequisites_of_calc=st)
-        self.DeclareVectorOutputPort("tau", d.NUM_JOINTS, self.CalcTau,
-                                     prerequisites_of_calc={self._act.ticket()})
-        self.DeclareVectorOutputPort("body_orientation", 4, self.CalcBodyOrientation,
-                                     prerequisites_of_calc=st)
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_positions() + plant.num_velocities())
         self.DeclareAbstractOutputPort("X_WB", lambda: AbstractValue.Make(RigidTransform()),
-                                       self.CalcX_WB, prerequisites_of_calc=st)
-
-    def CalcQ(self, context, out):
-        out.SetFromVector(self._state.Eval(context)[self._qi])
-
-    def CalcV(self, context, out):
-        out.SetFromVector(self._state.Eval(context)[self._vi])
-
-    def CalcTau(self, context, out):
-        out.SetFromVector(self._act.Eval(context))
-
-    def CalcBodyOrientation(self, context, out):
-        quat = self._state.Eval(context)[:4]
-        out.SetFromVector(quat / np.linalg.norm(quat))
+                                       self.CalcX_WB, prerequisites_of_calc={self._state.ticket()})
 
     def CalcX_WB(self, context, out):
         x = self._state.Eval(context)
         quat = x[:4] / np.linalg.norm(x[:4])
         out.set_value(RigidTransform(Quaternion(quat), x[4:7]))
+
+
+def _selector(rows: np.ndarray, n: int) -> np.ndarray:
+    """Matrix picking ``rows`` out of a vector of size ``n`` (a MatrixGain: the selection runs in
+    C++, so reading q and v every tick costs no Python call)."""
+    D = np.zeros((len(rows), n))
+    D[np.arange(len(rows)), rows] = 1.0
+    return D
+
+
+def _add_soft_feet(plant, scene_graph, foot_bodies, foot_geoms, shank_geoms) -> None:
+    """Coarse contact meshes for soft ground (tercap_drake.foot_mesh): a second foot geometry per
+    leg, an icosahedron with a face along the direction in which that foot meets the ground at
+    the nominal stance (``L{n}_foot_soft``), and the shank cylinder as a prism; collision filters
+    (terrain.split_feet_by_material) give rigid terrain the model's sphere and soft terrain the
+    icosahedron."""
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    q0 = d.nominal_joint_positions()
+    for leg, (body, foot, shank) in enumerate(zip(foot_bodies, foot_geoms, shank_geoms)):
+        X_TG = inspector.GetPoseInFrame(foot)
+        R_BT = d.tibia_rotation(leg, q0[d.leg_slice(leg)])
+        down_G = (R_BT @ X_TG.rotation().matrix()).T @ np.array([0.0, 0.0, -1.0])
+        foot_shape, shank_shape = terrain.contact_mesh_shapes(
+            d.FOOT_RADIUS, daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, down_G)
+        scene_graph.ChangeShape(source, shank, shank_shape)
+        plant.RegisterCollisionGeometry(plant.get_body(body), X_TG, foot_shape, f"L{leg + 1}_foot_soft",
+                                        ProximityProperties())
 
 
 def initial_chassis_height(sc: scn.Scenario) -> float:
@@ -122,15 +133,26 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
     sap = approx == "sap"
     terrain_geometry = terrain.add_terrain(plant, scenario, config.contact, sap=sap)
     inspector = scene_graph.model_inspector()
-    foot_bodies, foot_geoms, shank_geoms = [], [], []
-    for leg in range(d.NUM_LEGS):
-        body = plant.GetBodyByName(f"L{leg + 1}_tibia", model)
-        foot_bodies.append(body.index())
-        gids = {inspector.GetName(g).split("::")[-1]: g for g in plant.GetCollisionGeometriesForBody(body)}
-        foot_geoms.append(gids[f"L{leg + 1}_foot"])
-        shank_geoms.append(gids[f"L{leg + 1}_shank"])
+    foot_bodies = [plant.GetBodyByName(f"L{leg + 1}_tibia", model).index() for leg in range(d.NUM_LEGS)]
+
+    def collision_geometries(suffix: str) -> list:
+        # Looked up afresh each time: pybind hands out references into the plant's own vector of
+        # a body's geometries, which registering another geometry on that body reallocates.
+        out = []
+        for leg, b in enumerate(foot_bodies):
+            named = {inspector.GetName(g).split("::")[-1]: g for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))}
+            out.append(named[f"L{leg + 1}_{suffix}"])
+        return out
+
+    if terrain.uses_contact_meshes(config.contact):
+        _add_soft_feet(plant, scene_graph, foot_bodies, collision_geometries("foot"), collision_geometries("shank"))
+    foot_geoms, shank_geoms = collision_geometries("foot"), collision_geometries("shank")
+    soft_feet = collision_geometries("foot_soft") if terrain.uses_contact_meshes(config.contact) else []
     chassis_geoms = list(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("chassis", model)))
-    terrain.set_foot_contact(plant, scene_graph, foot_geoms + shank_geoms, config.contact, sap=sap)
+    terrain.set_foot_contact(plant, scene_graph, foot_geoms + shank_geoms + soft_feet, config.contact, sap=sap)
+    if soft_feet:
+        terrain.split_feet_by_material(scene_graph, terrain.soft_terrain_geometries(terrain_geometry),
+                                       foot_geoms, soft_feet)
     terrain.set_chassis_contact(plant, scene_graph, chassis_geoms, sap=sap)
     names = d.joint_names()
     for i, name in enumerate(names):
@@ -145,20 +167,28 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
         assert plant.GetJointActuatorByName(name, model).input_start() == i
     assert plant.GetBodyByName("chassis", model).floating_positions_start() == 0
 
-    adapter = builder.AddNamedSystem("measurements", PlantStateAdapter(plant, q_index, v_index))
-    builder.Connect(plant.get_state_output_port(), adapter.GetInputPort("plant_state"))
-    builder.Connect(plant.get_net_actuation_output_port(model), adapter.GetInputPort("actuation"))
+    # What a HEBI module reports: joint positions and velocities (model joint order), efforts
+    # (the total actuation, the actuators being declared in joint order), and the IMU's chassis
+    # orientation (the floating base's quaternion w x y z, kept unit by the plant).
+    nx = plant.num_positions() + plant.num_velocities()
+    selections = {"q": q_index, "v": v_index + plant.num_positions(), "body_orientation": np.arange(4)}
+    for port, rows in selections.items():
+        gain = builder.AddNamedSystem(f"measured_{port}", MatrixGain(_selector(rows, nx)))
+        builder.Connect(plant.get_state_output_port(), gain.get_input_port())
+        builder.ExportOutput(gain.get_output_port(), port)
+    builder.ExportOutput(plant.get_net_actuation_output_port(model), "tau")
+    pose = builder.AddNamedSystem("chassis_pose", ChassisPose(plant))
+    builder.Connect(plant.get_state_output_port(), pose.GetInputPort("plant_state"))
+    builder.ExportOutput(pose.GetOutputPort("X_WB"), "X_WB")
     builder.ExportInput(plant.get_desired_state_input_port(model), "desired_state")
     builder.ExportInput(plant.get_actuation_input_port(model), "tau_feedforward")
-    for port in ("q", "v", "tau", "body_orientation", "X_WB"):
-        builder.ExportOutput(adapter.GetOutputPort(port), port)
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_state_output_port(), "plant_state")
     diagram = builder.Build()
     diagram.set_name("simulated_daisy")
     handles = RobotHandles(plant, scene_graph, model, terrain_geometry, foot_bodies, foot_geoms,
-                           shank_geoms, chassis_geoms, q_index, v_index)
+                           shank_geoms, chassis_geoms, q_index, v_index, soft_feet)
     return diagram, handles
 
 

@@ -41,6 +41,8 @@ _SIM = sim_robot.SimConfig()
 
 def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: float = _SIM.time_step,
                  resolution_hint: float = _SIM.contact.foot_resolution_hint,
+                 foot_geometry: str = _SIM.contact.foot_geometry,
+
                  approximation: str = _SIM.discrete_contact_approximation,
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
                  buried_depth: float | None = None, layer_thickness: float = scn.Scenario.layer_thickness,
@@ -65,20 +67,30 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
     cfg = MultibodyPlantConfig(time_step=time_step, discrete_contact_approximation=approximation,
                                contact_model="hydroelastic_with_fallback" if contact_model == "hydroelastic" else "point")
     plant, scene_graph = AddMultibodyPlant(cfg, builder)
-    contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint, seamless=seamless)
+    contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint, seamless=seamless,
+                                    foot_geometry=foot_geometry)
     sap = approximation == "sap"
-    terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
+    geometry = terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
     mass = load_n / d.GRAVITY
     body = plant.AddRigidBody("foot", SpatialInertia(mass, np.zeros(3), UnitInertia.SolidSphere(d.FOOT_RADIUS)))
-    # The foot ball and, above it, the lower shank (as on the robot, here vertical).
+    # The foot ball and, above it, the lower shank (as on the robot, here vertical); with contact
+    # meshes, also the ball's soft-ground mesh, filtered as on the robot (sim_robot).
     props = terrain._proximity(scn.Material(), contact, sap)
+    shank_shape = Cylinder(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH)
+    soft = terrain.uses_contact_meshes(contact)
+    if soft:
+        soft_foot, shank_shape = terrain.contact_mesh_shapes(d.FOOT_RADIUS, daisy_model.SHANK_RADIUS,
+                                                             daisy_model.SHANK_LENGTH)
     gids = [plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(d.FOOT_RADIUS), "foot", props),
             plant.RegisterCollisionGeometry(body, RigidTransform([0, 0, 0.5 * daisy_model.SHANK_LENGTH]),
-                                            Cylinder(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH),
-                                            "shank", props)]
+                                            shank_shape, "shank", props)]
+    if soft:
+        gids.append(plant.RegisterCollisionGeometry(body, RigidTransform(), soft_foot, "foot_soft", props))
     rig = plant.AddFrame(FixedOffsetFrame("rig", plant.world_frame(), RigidTransform([foot_xy[0], foot_xy[1], 0.0])))
     plant.AddJoint(PrismaticJoint("slide", rig, body.body_frame(), [0, 0, 1]))
     terrain.set_foot_contact(plant, scene_graph, gids, contact, sap=sap)
+    if soft:
+        terrain.split_feet_by_material(scene_graph, terrain.soft_terrain_geometries(geometry), gids[:1], gids[2:])
     plant.Finalize()
     diagram = builder.Build()
     sim = Simulator(diagram)

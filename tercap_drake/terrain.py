@@ -36,13 +36,19 @@ from pydrake.multibody.plant import CoulombFriction
 from tercap_drake import scenario as scn
 
 FOOT_FRICTION = 1.0
+FOOT_GEOMETRIES = ("mesh", "primitive")
 
 
 @dataclasses.dataclass
 class ContactConfig:
     """Contact model of the simulation (chosen by benchmarks/contact_settings.py)."""
     model: str = "hydroelastic"          # "hydroelastic" | "point"
-    foot_resolution_hint: float = 0.005   # [m] tessellation of the rigid sphere feet
+    # "mesh": in soft materials the foot ball and the shank are the volume-matched coarse
+    # meshes of tercap_drake.foot_mesh (few contact constraints), on rigid ones the model's
+    # sphere; "primitive": the model's sphere and cylinder everywhere (Drake's tessellation at
+    # foot_resolution_hint, the reference).
+    foot_geometry: str = "mesh"
+    foot_resolution_hint: float = 0.005   # [m] tessellation of the model's sphere feet
     foot_point_stiffness: float = 1.0e6   # feet's own share in point contact (combined in series)
     seamless: bool = True                 # one volume per material (False: one box per tile)
 
@@ -282,6 +288,43 @@ def set_foot_contact(plant, scene_graph, foot_geometry_ids, config: ContactConfi
         if sap:
             props.AddProperty("material", "relaxation_time", 0.0)
         scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+
+
+def contact_mesh_shapes(foot_radius: float, shank_radius: float, shank_length: float, down_G=(0.0, 0.0, -1.0)):
+    """The foot's and shank's soft-ground contact meshes (tercap_drake.foot_mesh) as Drake Mesh
+    shapes: the foot with a face along ``down_G`` (its stance direction in the geometry frame)."""
+    from tercap_drake import foot_mesh as fm
+
+    def shape(V, F, name):
+        return Mesh(InMemoryMesh(mesh_file=MemoryFile(fm.obj_text(V, F), ".obj", name)))
+    return (shape(*fm.foot_mesh(foot_radius, down_G), "foot.obj"),
+            shape(*fm.shank_mesh(shank_radius, shank_length), "shank.obj"))
+
+
+def soft_terrain_geometries(terrain_geometry: "TerrainGeometry") -> list:
+    """GeometryIds of the terrain made of non-rigid materials."""
+    table = terrain_geometry.materials
+    return [g for g, box in terrain_geometry.boxes.items() if not table[box.material].rigid]
+
+
+def split_feet_by_material(scene_graph, soft_terrain, hard_feet, soft_feet) -> None:
+    """Collision filters for feet made of two geometries: ``hard_feet`` (the model's spheres)
+    meet everything but the soft terrain, ``soft_feet`` (the coarse meshes) only the soft
+    terrain."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role
+    inspector = scene_graph.model_inspector()
+    everything = set(inspector.GetAllGeometryIds(Role.kProximity))
+    others = sorted(everything - set(soft_terrain) - set(soft_feet), key=lambda g: g.get_value())
+    manager = scene_graph.collision_filter_manager()
+    manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(list(hard_feet)), GeometrySet(list(soft_terrain))))
+    manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(list(soft_feet)), GeometrySet(others)))
+    manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(list(soft_feet))))
+
+
+def uses_contact_meshes(config: ContactConfig) -> bool:
+    if config.foot_geometry not in FOOT_GEOMETRIES:
+        raise ValueError(f"foot geometry '{config.foot_geometry}' is unknown (use {' or '.join(FOOT_GEOMETRIES)})")
+    return config.model == "hydroelastic" and config.foot_geometry == "mesh"
 
 
 def set_chassis_contact(plant, scene_graph, geometry_ids, *, sap: bool = False) -> None:
