@@ -12,7 +12,7 @@ Every candidate setting is measured against a fine reference on four things:
    accepted deformable ones), against the previous defaults (sphere at 5 mm, dt 4 ms) walking
    the same path. Criterion: every leg's mean within 5 %.
 3. ``calls``: the extractor's stiff/soft calls (rho < 0.5) on the mixed-terrain lawnmower
-   (``--mixed-seconds`` simulated), footfall by footfall (matched by leg and sequence number)
+   (``--mixed-seconds`` simulated), footfall by footfall (the same leg's footfall within 3 cm)
    against the previous defaults. Criterion: no call changes away from material borders.
 4. ``plant_rtf``: the plant alone replaying the previous defaults' own mattress walk (the
    same commands for every candidate), realtime factor on this machine.
@@ -75,20 +75,33 @@ def mixed_walk(contact: dict, seconds: float) -> dict:
     sc = scn.load_scenario("mixed_terrain")
     m = run_walk(sc, run_config(contact), paths.make_path("lawnmower", sc), path_name="lawnmower",
                  duration=seconds, progress=False)
-    rows = {(r["leg"], r["sequence"]): r for r in m["_log"].rows if r["accepted"]}
+    rows = [r for r in m["_log"].rows if r["accepted"]]
     return {"rows": rows, "classification_accuracy": m.get("classification_accuracy"),
             "efsm_complete_fraction": m.get("efsm_complete_fraction"), "fell": m["fell"],
             "realtime_factor": m["realtime_factor"]}
 
 
-def compare_calls(ref_rows: dict, rows: dict) -> dict:
-    both = sorted(set(ref_rows) & set(rows))
-    flips = [k for k in both if (ref_rows[k]["rho"] < 0.5) != (rows[k]["rho"] < 0.5)]
-    interior = [k for k in flips if not ref_rows[k].get("truth_border")]
-    return {"matched": len(both), "changed": len(flips), "changed_away_from_borders": len(interior),
-            "changes": [{"leg": k[0], "sequence": k[1], "x": ref_rows[k]["x"], "y": ref_rows[k]["y"],
-                         "rho_reference": ref_rows[k]["rho"], "rho": rows[k]["rho"],
-                         "border": bool(ref_rows[k].get("truth_border"))} for k in flips]}
+MATCH_M = 0.03  # footfalls of the same leg this close in the two walks are the same footfall
+
+
+def compare_calls(ref_rows: list, rows: list) -> dict:
+    """Stiff/soft calls of the same footfalls in two walks: each accepted reference footfall is
+    matched with the nearest accepted footfall of the same leg within MATCH_M (sequence numbers
+    drift apart once one walk misses a footfall the other makes)."""
+    matched, flips = 0, []
+    for r in ref_rows:
+        same_leg = [s for s in rows if s["leg"] == r["leg"]]
+        if not same_leg:
+            continue
+        s = min(same_leg, key=lambda s: np.hypot(s["x"] - r["x"], s["y"] - r["y"]))
+        if np.hypot(s["x"] - r["x"], s["y"] - r["y"]) > MATCH_M:
+            continue
+        matched += 1
+        if (r["rho"] < 0.5) != (s["rho"] < 0.5):
+            flips.append({"leg": r["leg"], "x": r["x"], "y": r["y"], "rho_reference": r["rho"], "rho": s["rho"],
+                          "border": bool(r["truth_border"] or s["truth_border"])})
+    return {"matched": matched, "changed": len(flips),
+            "changed_away_from_borders": sum(not f["border"] for f in flips), "changes": flips}
 
 
 def recorded_commands(seconds: float):

@@ -68,7 +68,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from tercap_drake import daisy as d
+from tercap_drake import gait_kernels as _gk
 from tercap_drake.messages import Path
+
+# The swing legs of each tripod as a mask (gait_kernels.feet).
+_SWING = tuple(np.isin(np.arange(d.NUM_LEGS), t) for t in d.TRIPODS)
 
 
 @dataclasses.dataclass
@@ -200,20 +204,10 @@ class TripodGait:
         return HalfCycle(swing_tripod, np.zeros(3), 0.0, p_start, self.touchdown_targets(np.zeros(3), 0.0))
 
     def feet(self, plan: HalfCycle, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Foot positions in B and their rates d/ds at phase s in [0, 1]."""
-        cfg = self.config
-        p = self.stance_position(plan.p_start, plan.step_B, plan.turn, s)
-        eps = 1e-4
-        dp = (self.stance_position(plan.p_start, plan.step_B, plan.turn, s + eps)
-              - self.stance_position(plan.p_start, plan.step_B, plan.turn, s - eps)) / (2 * eps)
-        chi, dchi, h, dh = cycloid(s)
-        for leg in d.TRIPODS[plan.swing_tripod]:
-            a, b = plan.p_start[leg], plan.p_touchdown[leg]
-            p[leg] = a + (b - a) * chi
-            p[leg, 2] += cfg.clearance * h
-            dp[leg] = (b - a) * dchi
-            dp[leg, 2] += cfg.clearance * dh
-        return p, dp
+        """Foot positions in B and their rates d/ds at phase s in [0, 1]: stance feet as
+        :meth:`stance_position`, swing feet on the cycloid (compiled: gait_kernels.feet)."""
+        return _gk.feet(plan.p_start, plan.step_B, float(plan.turn), plan.p_touchdown,
+                        _SWING[plan.swing_tripod], float(self.config.clearance), float(s))
 
     def shift_feet(self, plan: HalfCycle, u: float, u_lift: float | None = None,
                    lift_rate: float = 1.0, landing_z=None) -> tuple[np.ndarray, np.ndarray]:
@@ -280,15 +274,11 @@ class TripodGait:
         return HalfCycle(swing_tripod, np.zeros(3), 0.0, p_now, p_now, handover=False, skip_swing=True)
 
     def joints(self, p_BF: np.ndarray, dp_BF_dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint positions (IK, clamped) and velocities (J^-1 pdot) for foot targets."""
+        """Joint positions (IK, clamped) and velocities (J^-1 pdot, clipped to the speed
+        limits; zero if a leg is singular) for foot targets."""
         q, _ = d.inverse_kinematics_clamped(p_BF)
         J = d.foot_jacobians_all(q)
-        try:
-            v = np.linalg.solve(J, np.asarray(dp_BF_dt, float)[..., None])[..., 0].ravel()
-        except np.linalg.LinAlgError:  # a singular leg: command no velocity rather than fail
-            v = np.zeros(d.NUM_JOINTS)
-        limit = d.VELOCITY_LIMITS
-        return q, np.clip(v, -limit, limit)
+        return q, _gk.joint_velocities(J, np.ascontiguousarray(dp_BF_dt, float), d.VELOCITY_LIMITS)
 
 
 # -------------------------------------------------------------------- path following

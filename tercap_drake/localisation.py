@@ -103,8 +103,6 @@ def camera_noise(config: TrackingCameraConfig, k: int, drift: np.ndarray):
 
     The drift random walk advances from sample k-1 to k (not at k = 0, the first sample)."""
     drift = np.array(drift, float)
-    if not (config.position_std or config.position_drift or any(config.rpy_std) or any(config.rpy_drift)):
-        return drift, drift.copy()  # an ideal camera (the default): no random numbers to draw
     rng = np.random.default_rng([int(config.seed), _CAMERA_STREAM, int(k)])
     n = rng.standard_normal(12)
     if k > 0:
@@ -199,10 +197,6 @@ def _transform_from_state(x: np.ndarray) -> RigidTransform:
     return RigidTransform(Quaternion(q / np.linalg.norm(q)), np.asarray(x[:3], float))
 
 
-def _transform_to_state(X: RigidTransform) -> np.ndarray:
-    return np.concatenate([X.translation(), X.rotation().ToQuaternion().wxyz()])
-
-
 class Localisation(LeafSystem):
     """Eq. 1 as a system: input ``X_OP`` (RigidTransform), output ``X_MB`` (RigidTransform)."""
 
@@ -220,7 +214,8 @@ class Localisation(LeafSystem):
 
 class TrackingCameraSim(LeafSystem):
     """Simulated tracking camera: input ``X_WB`` (truth), output ``X_OP`` (sample and hold at
-    ``config.rate_hz``). State: [k, drift (6), X_OP as x y z qw qx qy qz]."""
+    ``config.rate_hz``). State: discrete [k, drift (6)] and the held X_OP (abstract, so reading
+    it costs no conversion)."""
 
     def __init__(self, config: TrackingCameraConfig = TrackingCameraConfig(),
                  localisation: LocalisationConfig = LocalisationConfig()):
@@ -230,24 +225,30 @@ class TrackingCameraSim(LeafSystem):
         self.config = config
         self.X_MO = localisation.X_MO.to_rigid_transform()
         self.X_PB = localisation.X_PB.to_rigid_transform()
+        self._noisy = bool(config.position_std or config.position_drift or any(config.rpy_std)
+                           or any(config.rpy_drift))
         self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
-        x0 = np.concatenate([[0.0], np.zeros(6), _transform_to_state(
-            camera_pose_from_body(self.X_MO, RigidTransform(), self.X_PB))])
-        self._xd = self.DeclareDiscreteState(x0)
-        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
-        _transform_output(self, "X_OP", self.CalcX_OP, {self.discrete_state_ticket(self._xd)})
+        self._xd = self.DeclareDiscreteState(np.zeros(7))
+        self._X_OP = self.DeclareAbstractState(AbstractValue.Make(
+            camera_pose_from_body(self.X_MO, RigidTransform(), self.X_PB)))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._sample)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._sample)
+        _transform_output(self, "X_OP", self.CalcX_OP, {self.abstract_state_ticket(self._X_OP)})
 
-    def _sample(self, context, discrete_state):
+    def _sample(self, context, state):
         x = context.get_discrete_state(self._xd).value()
         k = int(round(x[0]))
-        drift, err = camera_noise(self.config, k, x[1:7])
-        X_WB = perturb_pose(self.get_input_port(0).Eval(context), err[:3], err[3:])
-        X_OP = camera_pose_from_body(self.X_MO, X_WB, self.X_PB)
-        discrete_state.set_value(self._xd, np.concatenate([[k + 1], drift, _transform_to_state(X_OP)]))
+        X_WB = self.get_input_port(0).Eval(context)
+        if self._noisy:
+            drift, err = camera_noise(self.config, k, x[1:7])
+            X_WB = perturb_pose(X_WB, err[:3], err[3:])
+        else:  # an ideal camera (the default): the truth, through the frame chain
+            drift = x[1:7]
+        state.get_mutable_discrete_state(self._xd).set_value(np.concatenate([[k + 1], drift]))
+        state.get_mutable_abstract_state(self._X_OP).set_value(camera_pose_from_body(self.X_MO, X_WB, self.X_PB))
 
     def CalcX_OP(self, context, output):
-        output.set_value(_transform_from_state(context.get_discrete_state(self._xd).value()[7:14]))
+        output.set_value(context.get_abstract_state(self._X_OP).get_value())
 
 
 # LegOdometry state layout (one discrete group).

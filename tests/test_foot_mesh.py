@@ -1,0 +1,97 @@
+"""Soft-ground contact meshes of the foot and shank (tercap_drake.foot_mesh), checked as meshes
+and against Drake's contact with the model's fine sphere."""
+
+import collections
+
+import numpy as np
+import pytest
+
+from tercap_drake import daisy as d
+from tercap_drake import daisy_model
+from tercap_drake import foot_mesh as fm
+from tercap_drake.sinkage import foot_sinkage, static_stiffness
+
+
+def _edges_shared_twice(F) -> bool:
+    count = collections.Counter()
+    for f in F:
+        for i in range(3):
+            count[tuple(sorted((f[i], f[(i + 1) % 3])))] += 1
+    return set(count.values()) == {2}
+
+
+@pytest.mark.parametrize("down", [(0, 0, -1.0), (0.855, 0.497, -0.011), (-0.2, 0.9, -0.4)])
+def test_foot_mesh_is_closed_with_the_spheres_volume_and_a_face_down(down):
+    V, F = fm.foot_mesh(d.FOOT_RADIUS, down)
+    assert len(F) == 20 and _edges_shared_twice(F)
+    assert fm.mesh_volume(V, F) == pytest.approx(4 / 3 * np.pi * d.FOOT_RADIUS ** 3, rel=1e-12)
+    u = np.asarray(down) / np.linalg.norm(down)
+    normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    assert np.max(normals @ u) == pytest.approx(1.0, abs=1e-12)   # a face looks down
+    # the bottom face (the inradius of a volume-matched icosahedron, 0.939 r) sits 1.5 mm above
+    # the sphere's bottom: on a rigid plank under a mattress tile it stays off the mattress
+    assert 0.93 * d.FOOT_RADIUS < fm.support_height(V, u) < 0.95 * d.FOOT_RADIUS
+
+
+def test_shank_mesh_is_a_closed_prism_with_the_cylinders_volume():
+    V, F = fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH)
+    assert _edges_shared_twice(F)
+    assert fm.mesh_volume(V, F) == pytest.approx(np.pi * daisy_model.SHANK_RADIUS ** 2 * daisy_model.SHANK_LENGTH,
+                                                 rel=1e-12)
+    np.testing.assert_allclose(V[:, 2].min(), -0.5 * daisy_model.SHANK_LENGTH)
+
+
+@pytest.mark.parametrize("material", ["mattress", "foam"])
+def test_meshes_sink_into_soft_ground_as_the_fine_sphere_does(material):
+    """Drake's hydroelastic contact: the icosahedron + prism against the sphere + cylinder at the
+    previous 5 mm tessellation, statically under the tripod load and as a load-sweep slope."""
+    mesh = foot_sinkage(material, foot_geometry="mesh").sinkage_m
+    fine = foot_sinkage(material, foot_geometry="primitive", resolution_hint=0.005).sinkage_m
+    assert mesh == pytest.approx(fine, rel=0.02)
+    if material == "mattress":
+        k_mesh = static_stiffness(material, foot_geometry="mesh")
+        k_fine = static_stiffness(material, foot_geometry="primitive", resolution_hint=0.005)
+        assert k_mesh == pytest.approx(k_fine, rel=0.02)
+
+
+@pytest.mark.parametrize("material", ["floor", "plank"])
+def test_rigid_ground_meets_the_model_sphere_only(material):
+    """On rigid materials the foot is the fine sphere (collision filters), so it sinks exactly as
+    before; and over a buried plate the sphere stops on the plate."""
+    mesh = foot_sinkage(material, foot_geometry="mesh").sinkage_m
+    fine = foot_sinkage(material, foot_geometry="primitive", resolution_hint=0.005).sinkage_m
+    assert mesh == pytest.approx(fine, abs=1e-6)
+
+
+def test_a_plate_under_the_mattress_stops_the_mesh_foot():
+    mesh = foot_sinkage("mattress", foot_geometry="mesh", buried_depth=0.02).sinkage_m
+    fine = foot_sinkage("mattress", foot_geometry="primitive", buried_depth=0.02).sinkage_m
+    assert mesh == pytest.approx(fine, abs=2e-4)
+
+
+def test_simulated_daisy_has_soft_feet_filtered_by_material():
+    """The robot block adds one icosahedron per foot, which Drake's proximity engine pairs with
+    the soft terrain only, while the sphere pairs with everything else."""
+    from pydrake.geometry import Role
+
+    from tercap_drake import scenario as scn
+    from tercap_drake import sim_robot, terrain
+    sc = scn.load_scenario("mixed_terrain")
+    diagram, h = sim_robot.build_simulated_daisy(sc, sim_robot.SimConfig())
+    assert len(h.soft_foot_geometries) == d.NUM_LEGS
+    assert set(h.leg_of_geometry) >= set(h.soft_foot_geometries)
+    ctx = diagram.CreateDefaultContext()
+    sg_ctx = h.scene_graph.GetMyContextFromRoot(ctx)
+    inspector = h.scene_graph.get_query_output_port().Eval(sg_ctx).inspector()
+    soft = set(terrain.soft_terrain_geometries(h.terrain))
+    rigid = set(h.terrain.boxes) - soft
+    assert soft and rigid
+    for foot, soft_foot in zip(h.foot_geometries, h.soft_foot_geometries):
+        assert inspector.GetShape(soft_foot).__class__.__name__ == "Mesh"
+        assert all(inspector.CollisionFiltered(foot, g) for g in soft)
+        assert not any(inspector.CollisionFiltered(foot, g) for g in rigid)
+        assert not any(inspector.CollisionFiltered(soft_foot, g) for g in soft)
+        assert all(inspector.CollisionFiltered(soft_foot, g) for g in rigid | set(h.chassis_geometries))
+    assert all(inspector.GetProximityProperties(g) is not None
+               for g in inspector.GetAllGeometryIds(Role.kProximity))
