@@ -27,17 +27,17 @@ import time
 import numpy as np
 
 
-def closed_loop(scenario_name: str, seconds: float, replay: bool = True):
+def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None):
     from pydrake.systems.primitives import VectorLogSink
 
     from diagrams.simulation import SimulationDiagram, make_meshcat
     from tercap_drake import scenario as scn
     from tercap_drake.footfall_log import FootfallLog
-    from tercap_drake.run_config import RunConfig
+    from tercap_drake.run_config import load_run_config
     from tercap_drake.walking import TrajectoryRecorder, run_until
 
     sc = scn.load_scenario(scenario_name)
-    cfg = RunConfig().validate()
+    cfg = load_run_config(config_path)
     meshcat = make_meshcat() if replay else None
     sim = SimulationDiagram(sc, cfg, meshcat=meshcat, perception=True)
     gait = sim.add_gait()
@@ -94,11 +94,13 @@ def main(argv=None) -> int:
                     "after the gait's start delay)")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-replay", action="store_true", help="closed loop without the Meshcat replay recording")
+    ap.add_argument("--config", default=None, help="run configuration YAML for the closed loop and the plant")
     args = ap.parse_args(argv)
     runs = {"closed_loop": [], "plant_only": [], "reference_plant": []}
     walls = {k: [] for k in runs}
     for i in range(args.repeats):
-        rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay)
+        rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay,
+                                                 config_path=args.config)
         runs["closed_loop"].append(rtf)
         walls["closed_loop"].append(wall)
         for key, sim_cfg in (("plant_only", cfg.sim), ("reference_plant", reference_sim_config(cfg.sim))):

@@ -53,6 +53,8 @@ class HardwareDiagram(ScenarioPipelineDiagram):
     a stand-in). ``scenario`` supplies the arena (map grid, planner bounds) and the start pose
     the odometry begins from."""
 
+    planner_clock = "wall"  # a replan reaches the gait when it is done; the loop never waits
+
     def __init__(self, group, scenario, config, *, meshcat=None, perception: bool = True,
                  info=None, event_sink=None):
         self.group, self.scenario, self.info, self.event_sink = group, scenario, info, event_sink

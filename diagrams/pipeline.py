@@ -35,6 +35,10 @@ class PipelineDiagram:
     """Base builder. ``config`` is a RunConfig; ``perception`` adds contact estimation, the EFSM
     and the stiffness extractor (the localisation and observer are always there)."""
 
+    # When a replan is handed to the gait (planner_system): after the configured latency of
+    # simulated time, or (hardware) as soon as the worker is done.
+    planner_clock = "sim"
+
     def __init__(self, config, *, meshcat=None, perception: bool = False):
         self.config = config
         self.meshcat = meshcat
@@ -165,7 +169,7 @@ class PipelineDiagram:
         from tercap_drake.planner_system import make_planner_system
         cfg = config or self.config.planner
         self.planner = self.builder.AddNamedSystem("planner", make_planner_system(
-            scenario, cfg, self.gait.config, self.config.mapping))
+            scenario, cfg, self.gait.config, self.config.mapping, clock=self.planner_clock))
         b = self.builder
         b.Connect(self.mapper.GetOutputPort("stiffness_map"), self.planner.GetInputPort("stiffness_map"))
         b.Connect(self.X_MB_port, self.planner.GetInputPort("X_MB"))

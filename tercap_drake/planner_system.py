@@ -14,9 +14,18 @@ measures the distance walked from ``X_MB`` (planar, counted in moves of at least
 then a new one each time the current one is consumed, until the core has nothing left. The
 current path counts as consumed when the controller reports it done (``path_progress`` id is
 the current id and done == 1) or when it targets the last node and ``X_MB`` is within
-``end_tolerance`` of it (the gait controller raises done only for final paths). The planning
-runs inside the update (~0.5-1 s wall per CMA-ES replan). When the core stops, the system
-emits a final one-node path at the robot's pose (the robot stands).
+``end_tolerance`` of it (the gait controller raises done only for final paths). When the core
+stops, the system emits a final one-node path at the robot's pose (the robot stands).
+
+Hand-over. A replan (~0.5-1 s wall of CMA-ES) never runs inside the update unless asked to: the
+request goes to the core's :class:`planner_worker.Replanner` (``worker``: inline, thread or
+process) and the gait keeps following the current path (standing at its end if it runs out)
+until the new path is handed over:
+
+* ``clock="sim"`` (simulation, deterministic): at the first update ``latency_s`` of simulated
+  time after the request, waiting for the worker if it is not done. ``latency_s: 0`` plans and
+  hands over in the same update: the behaviour of a planner inside the loop, bit for bit.
+* ``clock="wall"`` (the robot): at the first update after the worker is done; never waits.
 
 State and context. The core is mutable (progress along P_g, the replan counter) and is not
 copied with the context: the abstract state is a small frozen record whose core holder returns
@@ -27,6 +36,7 @@ context).
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -36,7 +46,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from tercap_drake.gait import GaitConfig, planar_pose
 from tercap_drake.gp_map import GpMapConfig
 from tercap_drake.messages import Message, Path, StiffnessMap
-from tercap_drake.planner import PLANNERS, PlannerConfig, make_planner
+from tercap_drake.planner import PLANNERS, PlannerConfig
+from tercap_drake.planner_worker import CoreSpec, Replanner
 
 
 @dataclasses.dataclass
@@ -48,13 +59,24 @@ class PlannerSystemConfig:
     end_tolerance: float = 0.25    # [m] last node this close: plan the next path (> one step)
     travel_deadband: float = 0.02  # [m] smallest move added to the distance walked
     waypoints: list[list[float]] = dataclasses.field(default_factory=list)  # [x, y, yaw] in M
+    # Hand-over of a replan (module docstring): simulated seconds from the request to the new
+    # path (0: plan inside the update, as a planner in the loop would), and where it runs.
+    latency_s: float = 1.0
+    worker: str = "process"
 
 
 class _CoreHolder:
-    """The planner core of one simulation; every copy Drake makes is this same object."""
+    """The planner core of one simulation and its pending request; every copy Drake makes is
+    this same object."""
 
-    def __init__(self, core):
-        self.core, self.last_path = core, None
+    def __init__(self, replanner: Replanner):
+        self.replanner, self.last_path = replanner, None
+        self.pending = None        # (due time, future, submit wall time) of the request in flight
+        self.replan_s: list[float] = []   # wall time of each replan, request to result
+
+    @property
+    def core(self):
+        return self.replanner.core
 
     def __deepcopy__(self, memo):
         return self
@@ -75,11 +97,13 @@ class _PlannerMemory(Message):
 class PlannerSystem(LeafSystem):
     """Any planner core behind the planner ports (module docstring)."""
 
-    def __init__(self, core_factory, config: PlannerSystemConfig | None = None,
-                 prior_map: StiffnessMap | None = None):
+    def __init__(self, core_spec: CoreSpec, config: PlannerSystemConfig | None = None,
+                 prior_map: StiffnessMap | None = None, clock: str = "sim"):
         super().__init__()
         self.config = cfg = config or PlannerSystemConfig()
-        self._factory = core_factory
+        if clock not in ("sim", "wall"):
+            raise ValueError(f"clock must be sim or wall, got {clock!r}")
+        self._spec, self.clock = core_spec, clock
         default_map = prior_map if prior_map is not None else StiffnessMap(
             np.zeros(0), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0, 0)),
             np.zeros((0, 0, 0)), 0)
@@ -96,9 +120,14 @@ class PlannerSystem(LeafSystem):
         self.DeclareVectorOutputPort("planner_status", 3, self._calc_status, prerequisites_of_calc=ticket)
 
     def core(self, context):
-        """The planner core of this context (None before the first update)."""
+        """The planner core of this context (None before the first update, or in a worker process)."""
         h = context.get_abstract_state(self._mem).get_value().holder
         return h.core if h is not None else None
+
+    def replan_times(self, context) -> list[float]:
+        """Wall seconds of each replan so far, from the request to the result."""
+        h = context.get_abstract_state(self._mem).get_value().holder
+        return list(h.replan_s) if h is not None else []
 
     def _consumed(self, context, mem: _PlannerMemory, xy) -> bool:
         if not mem.path.nodes:
@@ -120,11 +149,12 @@ class PlannerSystem(LeafSystem):
         elif math.hypot(x - anchor[0], y - anchor[1]) >= cfg.travel_deadband:
             walked, anchor = walked + math.hypot(x - anchor[0], y - anchor[1]), (x, y)
         holder, path, finished = mem.holder, mem.path, mem.finished
-        if not finished and self._consumed(context, mem, (x, y)):
-            holder = holder or _CoreHolder(self._factory())
+        if not finished:
+            holder = holder or _CoreHolder(Replanner(self._spec, cfg.worker))
             if holder.last_path is not None and holder.last_path.id > path.id:
-                path = holder.last_path  # this tick was already planned (a repeated evaluation)
-            else:
+                path = holder.last_path  # this tick was already handed over (a repeated evaluation)
+                finished = path.final
+            elif holder.pending is None and self._consumed(context, mem, (x, y)):
                 smap = self._map.Eval(context) if self._map.HasValue(context) else self._prior
                 # Consumed early (the robot is heading for the last node, within end_tolerance):
                 # plan on from that node, so the gait gets the next path before it stops and
@@ -133,11 +163,18 @@ class PlannerSystem(LeafSystem):
                 if path.nodes and not path.final:
                     last = path.nodes[-1]
                     start = (last.x, last.y, last.yaw)
-                out = holder.core.next_path(smap, start, walked)
-                nodes, final = out if out is not None else (np.array([[x, y, yaw]]), True)
-                path = Path.from_array(nodes, id=path.id + 1, final=bool(final))
-                holder.last_path = path
-            finished = path.final
+                future = holder.replanner.submit(smap, start, walked)
+                holder.pending = (context.get_time() + cfg.latency_s, future, time.perf_counter())
+            if holder.pending is not None:
+                due, future, t_submit = holder.pending
+                ready = context.get_time() >= due - 1e-9 if self.clock == "sim" else future.done()
+                if ready:
+                    out = future.result()  # (the simulation waits here for a slow worker)
+                    holder.replan_s.append(time.perf_counter() - t_submit)
+                    nodes, final = out if out is not None else (np.array([[x, y, yaw]]), True)
+                    path = Path.from_array(nodes, id=path.id + 1, final=bool(final))
+                    holder.last_path, holder.pending = path, None
+                    finished = path.final
         if (walked, anchor, holder, path, finished) != (mem.walked, mem.anchor, mem.holder, mem.path, mem.finished):
             state.get_mutable_abstract_state(self._mem).set_value(
                 _PlannerMemory(path, walked, anchor, finished, holder))
@@ -151,9 +188,11 @@ class PlannerSystem(LeafSystem):
 
 
 def make_planner_system(scenario, config: PlannerSystemConfig | None = None,
-                        gait: GaitConfig | None = None, gp: GpMapConfig | None = None) -> PlannerSystem:
+                        gait: GaitConfig | None = None, gp: GpMapConfig | None = None,
+                        clock: str = "sim") -> PlannerSystem:
     """A :class:`PlannerSystem` for a scenario: the core starts at the scenario's start pose on
-    its arena; the ``stiffness_map`` input defaults to the prior map on the scenario's grid."""
+    its arena; the ``stiffness_map`` input defaults to the prior map on the scenario's grid.
+    ``clock``: ``sim`` (hand over after ``latency_s``) or ``wall`` (when ready; the robot)."""
     from tercap_drake.mapper import prior_map
     from tercap_drake.scenario import map_grid
     cfg = config or PlannerSystemConfig()
@@ -161,9 +200,5 @@ def make_planner_system(scenario, config: PlannerSystemConfig | None = None,
         raise ValueError(f"planner kind must be one of {PLANNERS}, got {cfg.kind!r}")
     gp = gp or GpMapConfig()
     start = (float(scenario.start.xy[0]), float(scenario.start.xy[1]), float(scenario.start.yaw))
-    wps = cfg.waypoints or None
-
-    def factory():
-        return make_planner(cfg.kind, cfg.planner, scenario.arena.size, start, gait, gp, wps)
-
-    return PlannerSystem(factory, cfg, prior_map(gp, map_grid(scenario)))
+    spec = CoreSpec(cfg.kind, cfg.planner, tuple(scenario.arena.size), start, gait, gp, cfg.waypoints or None)
+    return PlannerSystem(spec, cfg, prior_map(gp, map_grid(scenario)), clock=clock)

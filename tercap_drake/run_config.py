@@ -60,7 +60,7 @@ VALUE_RULES = {
         "perception.contact.r_c", "perception.contact_sensor.noise_std",
         "perception.extractor.rigid_min_force", "perception.extractor.buried_min_extension",
         "perception.extractor.buried_max_loaded", "perception.extractor.stiff_ratio",
-        "mapping.cutoff_tol", "planner.travel_deadband", "planner.planner.penalty_weight",
+        "mapping.cutoff_tol", "planner.travel_deadband", "planner.latency_s", "planner.planner.penalty_weight",
         "planner.planner.lane_spacing", "planner.planner.body_margin",
         "planner.planner.distance_budget", "planner.planner.obs_tol",
     ],
@@ -187,6 +187,9 @@ class RunConfig:
             raise ConfigError(f"mapping.num_legs: the Daisy has {NUM_LEGS} legs, got {m.num_legs}")
         if m.latency is not None and not m.latency >= 0:
             raise ConfigError(f"mapping.latency: must be null or non-negative, got {m.latency!r}")
+        from tercap_drake.planner_worker import WORKERS
+        if self.planner.worker not in WORKERS:
+            raise ConfigError(f"planner.worker: expected one of {', '.join(WORKERS)}, got {self.planner.worker!r}")
         if self.planner.kind not in PLANNERS:
             raise ConfigError(f"planner.kind: expected one of {', '.join(PLANNERS)}, got {self.planner.kind!r}")
         if self.planner.kind in ("cmaes", "adaptive") and m.nu not in MATERN_NUS:

@@ -253,10 +253,10 @@ def test_cmaes_planner_tells_the_local_planner_how_much_budget_is_walked():
     assert seen == [0.0, 0.25]
 
 
-def _system(kind, **planner):
+def _system(kind, latency_s=0.0, worker="inline", **planner):
     sc = scn.load_scenario("majority_mattress")
     cfg = PlannerSystemConfig(kind=kind, planner=PlannerConfig(iterations=3, **planner),
-                              waypoints=[[1.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+                              waypoints=[[1.0, 1.0, 0.0], [2.0, 1.0, 0.0]], latency_s=latency_s, worker=worker)
     system = make_planner_system(sc, cfg)
     ctx = system.CreateDefaultContext()
     system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([0.6, 0.6, 0.2]))
@@ -312,3 +312,72 @@ def test_config_validation():
     with pytest.raises(ValueError):
         PlannerConfig(seed=0).validate()
     assert dataclasses.replace(PlannerConfig(), lane_spacing=1.2).lanes() == 1.2
+
+
+def _paths_until_final(system, ctx, step_s=0.0):
+    """Consume every path as soon as it is out; with ``step_s`` the clock advances that much
+    per forced update. Returns the paths and, per path, the time it was handed over."""
+    paths, times = [], []
+    while True:
+        ctx.SetTime(ctx.get_time() + step_s)
+        if paths:
+            last = paths[-1]
+            system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([last.nodes[-1].x, last.nodes[-1].y, 0.2]))
+            system.GetInputPort("path_progress").FixValue(ctx, [last.id, len(last.nodes) - 1, 1.0])
+        system.ExecuteForcedEvents(ctx)
+        p = system.GetOutputPort("path").Eval(ctx)
+        if p.id > (paths[-1].id if paths else 0):
+            paths.append(p)
+            times.append(ctx.get_time())
+            if p.final:
+                return paths, times
+
+
+def test_latency_hands_the_same_paths_over_later_in_every_worker():
+    """A replan handed over after latency_s of simulated time gives the paths a planner inside
+    the loop gives (the core sees the same requests), in a thread or a worker process alike."""
+    reference, _ = _paths_until_final(*_system("cmaes", distance_budget=2.5), step_s=0.1)
+    for worker in ("inline", "thread", "process"):
+        system, ctx = _system("cmaes", latency_s=0.35, worker=worker, distance_budget=2.5)
+        paths, times = _paths_until_final(system, ctx, step_s=0.1)
+        assert [p.id for p in paths] == [p.id for p in reference]
+        for a, b in zip(paths, reference):
+            np.testing.assert_array_equal(a.as_array(), b.as_array())
+        # requested at an update, handed over at the first update 0.35 s later (0.4 s: 4 ticks)
+        assert np.diff(times) == pytest.approx(np.full(len(times) - 1, 0.5), abs=1e-9)
+        assert times[0] == pytest.approx(0.5)
+        assert len(system.replan_times(ctx)) == len(paths)
+
+
+def test_a_slow_replan_on_the_wall_clock_never_holds_the_update():
+    """On the robot (clock 'wall') the update returns at once while the worker plans; the new
+    path is handed over by the first update after it is ready."""
+    import threading
+    import time as _time
+
+    from tercap_drake.planner_system import PlannerSystem
+    from tercap_drake.planner_worker import CoreSpec
+    release = threading.Event()
+
+    class SlowCore:
+        def next_path(self, smap, start, walked):
+            release.wait(5.0)
+            return np.array([start, [start[0] + 1.0, start[1], 0.0]]), True
+
+    spec = CoreSpec("custom", None, (4.6, 4.6), (0.6, 0.6, 0.0), factory=SlowCore)
+    system = PlannerSystem(spec, PlannerSystemConfig(worker="thread", latency_s=0.0), clock="wall")
+    ctx = system.CreateDefaultContext()
+    system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([0.6, 0.6, 0.2]))
+    system.GetInputPort("path_progress").FixValue(ctx, [-1.0, 0.0, 0.0])
+    t0 = _time.perf_counter()
+    for _ in range(5):
+        system.ExecuteForcedEvents(ctx)
+    assert _time.perf_counter() - t0 < 1.0
+    assert system.GetOutputPort("path").Eval(ctx).id == 0  # still nothing to follow
+    release.set()
+    deadline = _time.perf_counter() + 5.0
+    while system.GetOutputPort("path").Eval(ctx).id == 0 and _time.perf_counter() < deadline:
+        _time.sleep(0.01)
+        system.ExecuteForcedEvents(ctx)
+    p = system.GetOutputPort("path").Eval(ctx)
+    assert p.id == 1 and p.final and len(p.nodes) == 2
