@@ -202,13 +202,16 @@ def fit_window(sequence: FootfallSequence, peak_drop: float = 0.1) -> slice:
     rise again late in WAS when the other tripod lands or the body lurches, which has nothing
     to do with this foot's loading; so the window ends at the first peak of the loading ramp:
     the running maximum of the GRF once the force has fallen ``peak_drop`` (a fraction) below
-    it (peaks below 60% of the sequence's largest force do not count). When it never falls that
+    it (peaks below 60% of the largest force of the sequence's first 80 % do not count; the last
+    fifth is left out of that maximum because the other tripod's landing can push this foot
+    hard just before TKO, which hid the acceptance peak of 4 of 225 calibration footfalls: the
+    fit then took the whole stance, K ~1900 N/m instead of ~3100). When it never falls that
     far, this is the thesis' plain maximum (over LND and WAS)."""
     phase = np.asarray(sequence.phase)
     if not np.any(phase == Phase.WAS):
         return slice(0, 0)
     fz = np.asarray(sequence.fz, float)
-    floor = 0.6 * float(np.max(fz))  # a wobble early in the ramp is not the acceptance peak
+    floor = 0.6 * float(np.max(fz[:max(1, int(0.8 * len(fz)))]))  # a wobble early in the ramp is not the peak
     best = 0
     for k in range(1, len(fz)):
         if fz[k] > fz[best]:

@@ -69,6 +69,18 @@ def test_fit_window_ends_at_the_was_peak_and_fit_statistics():
     assert rse == pytest.approx(math.sqrt(np.sum(resid ** 2) / 2))
 
 
+def test_a_late_push_before_tko_does_not_hide_the_acceptance_peak():
+    """The other tripod's landing can press this foot hard in the last samples of WAS: the fit
+    still ends at the acceptance peak (a plain maximum as the floor's reference moved the
+    window to the end, K ~40 % low on a recorded calibration footfall)."""
+    seq = spring_sequence(noise=0.0)
+    fz = np.array(seq.fz)
+    fz[-15:] += np.linspace(0.0, fz.max(), 15)   # the last 15 of 300 samples: the late push
+    m = extract(modified(seq, fz=fz), CFG)
+    assert fit_window(modified(seq, fz=fz)).stop == fit_window(seq).stop
+    assert m.accepted and m.K == pytest.approx(2300.0, rel=0.01)
+
+
 def test_floor_is_rigid_with_rho_zero():
     seq = spring_sequence(70.0 / 0.0008, noise=3.0)  # sinks 0.8 mm under the peak load
     m = extract(seq, CFG)
