@@ -4,7 +4,7 @@ reads, and say how fast each is (issue "Physics at real time", item 1).
 Every candidate setting is measured against a fine reference on four things:
 
 1. ``sinkage``: static sinkage of a foot (ball + shank) under the tripod-stance load on every
-   material preset (tercap_drake.sinkage), against the fine reference (the model's sphere at a
+   material preset (tercap_drake.robot.sinkage), against the fine reference (the model's sphere at a
    5 mm hint, dt 0.5 ms). Criterion: soft presets within 5 % relative, rigid presets within
    1 mm absolute (no footfall reading can tell half a millimetre on a plank apart).
 2. ``stiffness``: the per-leg regressed stiffness K a walking robot measures on the mattress
@@ -19,7 +19,7 @@ Every candidate setting is measured against a fine reference on four things:
 
 ``chosen`` is the fastest candidate meeting all criteria. Candidates: the model's sphere and
 cylinder (``primitive``) at 5, 12.5 and 25 mm hints, the soft-ground contact meshes (``mesh``,
-tercap_drake.foot_mesh) and point contact. The reference walks take a few minutes each.
+tercap_drake.robot.foot_mesh) and point contact. The reference walks take a few minutes each.
 
     python benchmarks/contact_settings.py [--quick] > contact_settings.json
 """
@@ -51,7 +51,7 @@ def run_config(contact: dict):
 
 
 def sinkage(contact: dict) -> dict:
-    from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage
+    from tercap_drake.robot.sinkage import TRIPOD_LOAD_N, foot_sinkage
     kw = dict(resolution_hint=contact.get("foot_resolution_hint", 0.005),
               foot_geometry=contact.get("foot_geometry", "mesh"), contact_model=contact.get("model", "hydroelastic"))
     return {m: foot_sinkage(m, TRIPOD_LOAD_N, **kw).sinkage_m for m in PRESETS}
@@ -59,8 +59,8 @@ def sinkage(contact: dict) -> dict:
 
 def mattress_walk(contact: dict, footfalls: int, log_commands: bool = False):
     """Per-leg mean K on the calibration path, and (optionally) the gait's commands."""
-    from tercap_drake import scenario as scn
-    from tercap_drake.calibration import calibrate
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.runs.calibration import calibrate
     sc = scn.load_scenario("mattress")
     r = calibrate(sc, run_config(contact), footfalls=footfalls, progress=False)
     return {"per_leg_mean_K": [p["mean"] for p in r["per_leg"]], "acceptance_rate": r["acceptance_rate"],
@@ -69,9 +69,9 @@ def mattress_walk(contact: dict, footfalls: int, log_commands: bool = False):
 
 
 def mixed_walk(contact: dict, seconds: float) -> dict:
-    from tercap_drake import paths
-    from tercap_drake import scenario as scn
-    from tercap_drake.walking import run_walk
+    from tercap_drake.locomotion import paths
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.runs.walking import run_walk
     sc = scn.load_scenario("mixed_terrain")
     m = run_walk(sc, run_config(contact), paths.make_path("lawnmower", sc), path_name="lawnmower",
                  duration=seconds, progress=False)
@@ -130,10 +130,10 @@ def main(argv=None) -> int:
         args.footfalls, args.mixed_seconds, args.plant_seconds = 36, 15.0, 3.0
     names = [REFERENCE] + [n for n in args.candidates.split(",") if n != REFERENCE]
     t0 = time.time()
-    from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage
+    from tercap_drake.robot.sinkage import TRIPOD_LOAD_N, foot_sinkage
     fine = {m: foot_sinkage(m, TRIPOD_LOAD_N, time_step=0.0005, resolution_hint=0.005,
                             foot_geometry="primitive").sinkage_m for m in PRESETS}
-    from tercap_drake.scenario import load_material_presets
+    from tercap_drake.robot.scenario import load_material_presets
     rigid = {m for m, mat in load_material_presets().items() if mat.rigid}
     commands = recorded_commands(args.plant_seconds)
     out, ref = {}, {}

@@ -51,7 +51,7 @@ def bench_ours(cfg, grid, X, y, n, reps, dense=False):
     updates of a dense field (``cutoff_tol = 0``: every row of V on every tile), timed alike."""
     import dataclasses
 
-    from tercap_drake.gp_map import GpField
+    from tercap_drake.mapping.gp_map import GpField
     fields = {}
     cfgs = [("ours", cfg)] + [("dense", dataclasses.replace(cfg, cutoff_tol=0.0))] * dense
     for name, c in cfgs:
@@ -84,7 +84,7 @@ def bench_sklearn(cfg, grid, X, y, n, reps, blas_threads=None):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from threadpoolctl import threadpool_limits
 
-    from tercap_drake.gp_map import sklearn_kernel
+    from tercap_drake.mapping.gp_map import sklearn_kernel
     pts = grid.points()
     ts = []
     with threadpool_limits(blas_threads):
@@ -99,7 +99,7 @@ def bench_sklearn(cfg, grid, X, y, n, reps, blas_threads=None):
 
 
 def bench_map(cfg, grid, obs, n, reps):
-    from tercap_drake.gp_map import StiffnessGpMap
+    from tercap_drake.mapping.gp_map import StiffnessGpMap
     mp = StiffnessGpMap(cfg, grid, capacity=n // 3 + 8)
     for o in obs[:n]:
         mp.push(o)
@@ -127,9 +127,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sklearn-blas-threads", type=int, default=None,
                     help="BLAS threads for scikit-learn (default: the library's own choice)")
     args = ap.parse_args(argv)
-    from tercap_drake.gp_map import GpMapConfig
-    from tercap_drake.map_scoring import lawnmower_observations
-    from tercap_drake.scenario import load_scenario, map_grid
+    from tercap_drake.mapping.gp_map import GpMapConfig
+    from tercap_drake.mapping.map_scoring import lawnmower_observations
+    from tercap_drake.robot.scenario import load_scenario, map_grid
 
     sc = load_scenario("majority_mattress")
     grid = map_grid(sc)

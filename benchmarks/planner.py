@@ -7,9 +7,9 @@ the local region holds as many nearby observations as in a real run. The robot s
 
 * ``replan_s``: median wall time of full replans (p = 10, n = 100: 1001 objective
   evaluations, CMA-ES overhead and the foothold simulation included);
-* ``ours_eval_ms``: the objective (:class:`tercap_drake.planner.LocalTrace`) per candidate,
+* ``ours_eval_ms``: the objective (:class:`tercap_drake.planning.planner.LocalTrace`) per candidate,
   evaluated a generation (10 candidates) at a time as the planner does, footholds given;
-* ``naive_eval_ms``: :func:`tercap_drake.planner.naive_trace` per candidate (scikit-learn refit
+* ``naive_eval_ms``: :func:`tercap_drake.planning.planner.naive_trace` per candidate (scikit-learn refit
   per leg with the footholds added, std over the grid, legs combined like the map);
 * ``max_rel_diff``: largest |ours - naive| / naive over the same candidates;
 * ``replan_eval_ms``, ``replan_objective_share``: the objective per candidate as the replans
@@ -32,11 +32,11 @@ import numpy as np
 
 
 def build(seed: int = 0):
-    from tercap_drake import scenario as scn
-    from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-    from tercap_drake.measurement_model import MeasurementModel, MeasurementModelConfig
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
+    from tercap_drake.planning.measurement_model import MeasurementModel, MeasurementModelConfig
     from tercap_drake.messages import Path
-    from tercap_drake.planner import KinematicGait, PlannerConfig, WalkState, lawnmower_lanes
+    from tercap_drake.planning.planner import KinematicGait, PlannerConfig, WalkState, lawnmower_lanes
     sc = scn.load_scenario("majority_mattress")
     cfg = PlannerConfig()
     nodes = lawnmower_lanes(sc.arena.size, (0.6, 0.6, 0.0), cfg.coverage_spacing, cfg.body_margin, False)
@@ -63,7 +63,7 @@ def main() -> int:
     ap.add_argument("--naive", type=int, default=10, help="candidates for the naive objective")
     args = ap.parse_args()
     from threadpoolctl import threadpool_limits
-    from tercap_drake.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, cell_weights,
+    from tercap_drake.planning.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, cell_weights,
                                       naive_trace)
     load0 = os.getloadavg()[0]
     sc, snap, state, end = build()
@@ -71,7 +71,7 @@ def main() -> int:
     walker = KinematicGait()
     lp = LocalPlanner(cfg, walker, sc.arena.size)
     os.chdir(tempfile.mkdtemp())  # pycma must write nothing; checked below
-    import tercap_drake.planner as planner_module
+    import tercap_drake.planning.planner as planner_module
     spent = {"s": 0.0, "candidates": 0}
 
     class Timed(LocalTrace):  # the planner's objective, timed inside the replans

@@ -30,11 +30,11 @@ import numpy as np
 def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None):
     from pydrake.systems.primitives import VectorLogSink
 
-    from diagrams.simulation import SimulationDiagram, make_meshcat
-    from tercap_drake import scenario as scn
-    from tercap_drake.footfall_log import FootfallLog
+    from tercap_drake.diagrams.simulation import SimulationDiagram, make_meshcat
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.runs.footfall_log import FootfallLog
     from tercap_drake.run_config import load_run_config
-    from tercap_drake.walking import TrajectoryRecorder, run_until
+    from tercap_drake.runs.walking import TrajectoryRecorder, run_until
 
     sc = scn.load_scenario(scenario_name)
     cfg = load_run_config(config_path)
@@ -64,8 +64,8 @@ def plant_only(scenario_name: str, seconds: float, times, values, sim_config) ->
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from diagrams.simulation import SimulationDiagram
-    from tercap_drake import scenario as scn
+    from tercap_drake.diagrams.simulation import SimulationDiagram
+    from tercap_drake.robot import scenario as scn
 
     sc = scn.load_scenario(scenario_name)
     sim = SimulationDiagram(sc, sim_config)

@@ -21,10 +21,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.common.value import AbstractValue
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from diagrams.pipeline import ScenarioPipelineDiagram
-from hardware_interface.hebi_system import HebiHardwareSystem
-from tercap_drake import daisy as d
-from tercap_drake import daisy_model
+from tercap_drake.diagrams.pipeline import ScenarioPipelineDiagram
+from tercap_drake.hardware_interface.hebi_system import HebiHardwareSystem
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import daisy_model
 from tercap_drake.config import ConfigError
 
 
@@ -80,7 +80,7 @@ class HardwareDiagram(ScenarioPipelineDiagram):
                                       self.scenario.start.yaw)
 
     def _add_camera_chain(self, pcfg, X_OP_port):
-        from tercap_drake.localisation import Localisation
+        from tercap_drake.perception.localisation import Localisation
         loc = self.builder.AddNamedSystem("localisation", Localisation(pcfg.frames))
         self.builder.ExportInput(loc.GetInputPort("X_OP"), "X_OP")
         self.localisation = loc

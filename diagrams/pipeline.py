@@ -21,14 +21,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from tercap_drake import daisy as d
-from tercap_drake.contact import ContactEstimator
-from tercap_drake.efsm import EndEffectorStateMachine
-from tercap_drake.gait import TripodGaitController
-from tercap_drake.localisation import LegOdometry, Localisation
-from tercap_drake.observer import EndEffectorStateObserver
-from tercap_drake.scenario import map_grid
-from tercap_drake.stiffness import StiffnessExtractor
+from tercap_drake.robot import daisy as d
+from tercap_drake.perception.contact import ContactEstimator
+from tercap_drake.perception.efsm import EndEffectorStateMachine
+from tercap_drake.locomotion.gait import TripodGaitController
+from tercap_drake.perception.localisation import LegOdometry, Localisation
+from tercap_drake.perception.observer import EndEffectorStateObserver
+from tercap_drake.robot.scenario import map_grid
+from tercap_drake.perception.stiffness import StiffnessExtractor
 
 
 class PipelineDiagram:
@@ -153,7 +153,7 @@ class PipelineDiagram:
 
     def add_mapper(self, grid, config=None):
         """The GP stiffness mapper fed by the stiffness extractor (needs ``perception``)."""
-        from tercap_drake.mapper import GpStiffnessMapper, StiffnessMapVisualizer
+        from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer
         cfg = config or self.config.mapping
         self.mapper = self.builder.AddNamedSystem("gp_mapper", GpStiffnessMapper(cfg, grid))
         self.builder.Connect(self.extractor.GetOutputPort("foothold_measurements"),
@@ -166,7 +166,7 @@ class PipelineDiagram:
     def add_planner(self, scenario, config=None):
         """A planner (CMA-ES, adaptive, lawnmower or waypoints) closing the loop from the map to
         the gait controller. ``scenario`` gives the arena and the start pose."""
-        from tercap_drake.planner_system import make_planner_system
+        from tercap_drake.planning.planner_system import make_planner_system
         cfg = config or self.config.planner
         self.planner = self.builder.AddNamedSystem("planner", make_planner_system(
             scenario, cfg, self.gait.config, self.config.mapping, clock=self.planner_clock))
@@ -180,7 +180,7 @@ class PipelineDiagram:
     def add_run_logger(self, writer, rate_hz: float = 250.0):
         """Log the robot block's outputs, X_MB and the pipeline's measurements (flushed per
         record: hardware_interface.run_log)."""
-        from hardware_interface.run_log import RunLogger
+        from tercap_drake.hardware_interface.run_log import RunLogger
         events = [p for p in ("footfall_sequences", "foothold_measurements") if self._event_source(p)]
         logger = self.builder.AddNamedSystem("run_logger", RunLogger(writer, rate_hz, event_ports=events))
         b = self.builder

@@ -3,8 +3,8 @@ stiffness extractor and GP mapper (wiring only). The recorded X_MB replaces the 
 
 from pydrake.systems.analysis import Simulator
 
-from diagrams.pipeline import PipelineDiagram
-from hardware_interface.log_playback import LogPlayback
+from tercap_drake.diagrams.pipeline import PipelineDiagram
+from tercap_drake.hardware_interface.log_playback import LogPlayback
 
 
 class ReplayDiagram(PipelineDiagram):

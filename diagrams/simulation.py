@@ -18,11 +18,11 @@ import pathlib
 from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 
-from diagrams.pipeline import ScenarioPipelineDiagram
-from tercap_drake import daisy as d
-from tercap_drake import sim_robot
-from tercap_drake.contact import ContactSensorSim
-from tercap_drake.localisation import TrackingCameraSim
+from tercap_drake.diagrams.pipeline import ScenarioPipelineDiagram
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import sim_robot
+from tercap_drake.perception.contact import ContactSensorSim
+from tercap_drake.perception.localisation import TrackingCameraSim
 
 
 def make_meshcat() -> Meshcat:

@@ -11,9 +11,9 @@ command; no module info, so run the system with ``require_module_info: false``).
 import dataclasses
 import time
 
-from hardware_interface import safety
-from hardware_interface.hebi_system import HebiConfig, import_hebi, lookup_entries
-from tercap_drake import daisy
+from tercap_drake.hardware_interface import safety
+from tercap_drake.hardware_interface.hebi_system import HebiConfig, import_hebi, lookup_entries
+from tercap_drake.robot import daisy
 
 INFO_FIELDS = ("mechanical_type", "electrical_type", "firmware_type", "firmware_revision",
                "serial")

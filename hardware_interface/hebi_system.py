@@ -35,9 +35,9 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from hardware_interface import safety
-from hardware_interface.safety import FaultEvent, HardwareStartupError
-from tercap_drake import daisy
+from tercap_drake.hardware_interface import safety
+from tercap_drake.hardware_interface.safety import FaultEvent, HardwareStartupError
+from tercap_drake.robot import daisy
 from tercap_drake.config import ConfigError
 
 _log = logging.getLogger(__name__)

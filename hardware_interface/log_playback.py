@@ -11,7 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from hardware_interface.run_log import FIELDS, RunLog
+from tercap_drake.hardware_interface.run_log import FIELDS, RunLog
 
 
 class LogPlayback(LeafSystem):

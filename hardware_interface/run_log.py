@@ -37,7 +37,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake import daisy
+from tercap_drake.robot import daisy
 from tercap_drake.messages import newer_than
 
 FORMAT = "tercap-run-log"

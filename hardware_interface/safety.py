@@ -2,7 +2,7 @@
 
 Stage: hardware interface (pure numpy; no Drake context, no hebi-py calls). The HEBI system
 (``hardware_interface.hebi_system``) calls these functions; they are tested with plain arrays
-and small fake objects. Limits come from ``tercap_drake.daisy`` so the model, the controller
+and small fake objects. Limits come from ``tercap_drake.robot.daisy`` so the model, the controller
 and the firmware agree on them.
 
 What is checked, and where:
@@ -20,7 +20,7 @@ import re
 
 import numpy as np
 
-from tercap_drake import daisy
+from tercap_drake.robot import daisy
 
 ON_FAULT_CHOICES = ("hold", "limp")
 # Actuator type fields of hebi-py's GroupInfo, tried in order (first one that names a type).

@@ -4,7 +4,7 @@
 # default 0.2 m layer (a thinner layer makes the same material stiffer, and a 0.1 m layer soft
 # enough for these stiffnesses lets a loaded foot sink through). The soft presets are calibrated on a Daisy
 # foot (0.05 m ball + lower shank) pressed statically with loads up to the tripod-stance load
-# (tercap_drake/sinkage.py): the least-squares slope of force against sinkage is ~2.4 kN/m for
+# (tercap_drake/robot/sinkage.py): the least-squares slope of force against sinkage is ~2.4 kN/m for
 # the mattress (thesis Table 5: 2.1-2.6 kN/m) and ~1.95 kN/m for foam (thesis Fig 22: ~1.8 kN/m).
 # Both carry 2.5x the tripod load without the leg sinking through. The walking robot
 # perceives higher, rate-dependent stiffnesses; `tercap calibrate` builds its per-leg scale.

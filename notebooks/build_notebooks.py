@@ -65,8 +65,8 @@ raised. In each case the vertical GRF of every leg is averaged over 0.5 s from t
 In the thesis the robot stood on the lab floor; here `flat_floor`, and (full mode) the mattress.""",
     SETUP,
     """from tercap_drake import scenario as scn
-from tercap_drake.sim_robot import SimConfig
-from tercap_drake.static_contact import THESIS_TABLES, format_table, run_static_contact
+from tercap_drake.robot.sim_robot import SimConfig
+from tercap_drake.runs.static_contact import THESIS_TABLES, format_table, run_static_contact
 
 scenarios = ["flat_floor"] if SHORT else ["flat_floor", "mattress"]
 results = {}
@@ -126,7 +126,8 @@ HEBI's order), the observer's normal GRF, the foot's height in the map frame and
 (LND, WAS, TKO, SWG; thesis 5.3.5-5.3.7), like the thesis' Figs 5-7 and 17.""",
     SETUP,
     """from diagrams.simulation import SimulationDiagram
-from tercap_drake import paths, scenario as scn
+from tercap_drake.locomotion import paths
+from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import RunConfig
 
 LEG = 1  # front right
@@ -219,8 +220,8 @@ mode reads the committed calibration in `notebooks/data/`). (3) Which checks rej
     SETUP,
     """from tercap_drake import paths, scenario as scn
 from tercap_drake.run_config import RunConfig
-from tercap_drake.stiffness import displacement, extract, fit_stiffness, fit_window, resolve_stiffness_scale
-from tercap_drake.walking import run_walk
+from tercap_drake.perception.stiffness import displacement, extract, fit_stiffness, fit_window, resolve_stiffness_scale
+from tercap_drake.runs.walking import run_walk
 
 cfg = RunConfig().validate()
 sc = scn.load_scenario("mattress")
@@ -248,11 +249,11 @@ axes[2].set_xlabel("displacement [mm]"); axes[2].set_ylabel("GRF [N]"); axes[2].
 fig.suptitle(f"Stiffness regression of one mattress footfall (leg {seq.leg}); thesis Fig 22 found 1833 N/m on foam")
 show(fig, "03_regression")""",
     """md:## Table 5: the per-leg stiffness scale""",
-    """from tercap_drake.calibration import THESIS_TABLE5
+    """from tercap_drake.runs.calibration import THESIS_TABLE5
 if SHORT:
     cal = json.loads((DATA / "calibration_metrics.json").read_text())
 else:
-    from tercap_drake.calibration import calibrate
+    from tercap_drake.runs.calibration import calibrate
     cal_cfg = RunConfig().validate()
     cal_cfg.perception.extractor.scale_file = ""  # the raw regression: the scale must not feed itself
     cal = calibrate(scn.load_scenario("mattress"), cal_cfg, 225, out_dir=RUNS / "calibrate", progress=False)
@@ -274,8 +275,8 @@ axes[1].bar(labels, counts, color=["tab:green"] + ["tab:red"] * len(reasons))
 axes[1].set_ylabel("footfalls"); axes[1].set_title("Acceptance by check (calibration walk)")
 show(fig, "03_stiffness_scale")""",
     """md:## Footfall scores over the mixed terrain (thesis Fig 25)""",
-    """from tercap_drake.plots import footfall_map
-from tercap_drake.records import read_csv
+    """from tercap_drake.runs.plots import footfall_map
+from tercap_drake.runs.records import read_csv
 mixed = scn.load_scenario("mixed_terrain")
 run_dir = RUNS / "mixed_terrain_lawnmower"   # shared with notebook 04 (delete it to rerun)
 if SHORT:
@@ -324,12 +325,12 @@ footfalls in time order. Full mode reruns both walks with physics (about half an
 the short mode maps the footfalls recorded from those runs.""",
     SETUP,
     """from tercap_drake import paths, scenario as scn
-from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-from tercap_drake.map_scoring import score_map
-from tercap_drake.map_io import plot_map_png
-from tercap_drake.records import read_csv
+from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.mapping.map_scoring import score_map
+from tercap_drake.mapping.map_io import plot_map_png
+from tercap_drake.runs.records import read_csv
 from tercap_drake.run_config import RunConfig
-from tercap_drake.walking import run_walk
+from tercap_drake.runs.walking import run_walk
 
 def footfalls(name):
     if SHORT:
@@ -373,7 +374,7 @@ import shutil
 shutil.copy(FIG_DIR / "04_majority_mattress.png", FIG_DIR / "04_gp_map.png")""",
     """md:## The map is exactly scikit-learn's GP (checked on these data)""",
     """from sklearn.gaussian_process import GaussianProcessRegressor
-from tercap_drake.gp_map import sklearn_kernel
+from tercap_drake.mapping.gp_map import sklearn_kernel
 sc, rows, smap, truth, score = maps["majority_mattress"]
 cfg = GpMapConfig()
 gmap, _ = build_map(sc, rows)
@@ -396,7 +397,7 @@ footfalls (`map_scoring.lawnmower_observations`: tripod footfalls every 0.15 m o
 the gait's largest step, labelled from the truth plus N(0, 0.1) noise; not physics) for lanes
 0.5 m apart, as walked, down to 0.15 m: how far coverage limits the map, for the per-leg map
 (the thesis' and the default) and for one GP over all legs (`per_leg: false`).""",
-    """from tercap_drake.map_scoring import lawnmower_observations
+    """from tercap_drake.mapping.map_scoring import lawnmower_observations
 
 def iou_of(sc, obs, per_leg=True):
     gmap = StiffnessGpMap(GpMapConfig(per_leg=per_leg), scn.map_grid(sc))
@@ -467,10 +468,10 @@ buried objects against distance walked, for the thesis' objective (`cmaes`), the
 variant and the thesis' predetermined lawnmower.""",
     SETUP,
     """from tercap_drake import scenario as scn
-from tercap_drake.gait import GaitConfig
-from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-from tercap_drake.planner import KinematicGait, LocalPlanner, PlannerConfig, WalkState
-from tercap_drake.records import read_csv
+from tercap_drake.locomotion.gait import GaitConfig
+from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.planning.planner import KinematicGait, LocalPlanner, PlannerConfig, WalkState
+from tercap_drake.runs.records import read_csv
 
 sc = scn.load_scenario("majority_mattress")
 rows = [r for r in read_csv(DATA / "majority_mattress_footfalls.csv") if r["accepted"] == "1" and r["rho"] != ""]
@@ -502,12 +503,12 @@ fig.colorbar(im, ax=axes, fraction=0.03, label="map std (score units)")
 fig.suptitle("CMA-ES local path over the map's uncertainty (thesis Fig 32)")
 show(fig, "05_cmaes_candidates")""",
     """md:## Closed-loop exploration with physics (thesis Fig 33)""",
-    """from tercap_drake.map_io import read_map_npz, plot_map_png
+    """from tercap_drake.mapping.map_io import read_map_npz, plot_map_png
 if SHORT:
     ex_metrics = json.loads((DATA / "explore_metrics.json").read_text())
     ex_map = read_map_npz(DATA / "explore_map.npz")
 else:
-    from tercap_drake.exploration import run_explore
+    from tercap_drake.runs.exploration import run_explore
     from tercap_drake.run_config import RunConfig
     cfg = RunConfig().validate()
     cfg.planner.kind = "adaptive"
@@ -521,8 +522,8 @@ p = plot_map_png(FIG_DIR / "05_explore_map.png", ex_map, truth_rho=truth.rho,
 display(Image(filename=str(p)))
 print({k: ex_metrics[k] for k in ("planner", "distance_walked_m", "footfalls", "accepted", "recall", "false_positive_blobs", "iou_stiff")})""",
     """md:## Planners compared (measurement-model sweep)""",
-    """from tercap_drake.measurement_model import full_lawnmower_length, run_measurement_model
-from tercap_drake.random_arena import random_scenario
+    """from tercap_drake.planning.measurement_model import full_lawnmower_length, run_measurement_model
+from tercap_drake.robot.random_arena import random_scenario
 n_arenas = 2 if SHORT else 20
 planners = ("cmaes", "adaptive", "lawnmower")
 curves = {p: [] for p in planners}

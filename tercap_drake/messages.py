@@ -150,7 +150,7 @@ class StiffnessMap(Message):
     n_obs: int
     version: int = 0
     time: float = 0.0
-    # Read-only handle on the live GP model (tercap_drake.gp_map.StiffnessGpMap) for planners
+    # Read-only handle on the live GP model (tercap_drake.mapping.gp_map.StiffnessGpMap) for planners
     # that need posterior covariances, not just the grids. The GP is append-only, so the
     # snapshot is reproduced exactly by the model's first ``leg_n_obs[i]`` observations per leg.
     model: object = None

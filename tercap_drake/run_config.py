@@ -10,17 +10,17 @@ is built, instead of failing deep inside a run). ``docs/configuration.md`` lists
 import dataclasses
 import math
 
-from hardware_interface.hebi_system import HebiConfig
+from tercap_drake.hardware_interface.hebi_system import HebiConfig
 from tercap_drake.config import ConfigError, load_typed
-from tercap_drake.contact import ContactConfig, ContactSensorConfig
-from tercap_drake.efsm import EfsmConfig
-from tercap_drake.gait import GaitConfig
-from tercap_drake.gp_map import GpMapConfig
-from tercap_drake.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
-from tercap_drake.observer import ObserverConfig
-from tercap_drake.planner_system import PlannerSystemConfig
-from tercap_drake.sim_robot import SimConfig
-from tercap_drake.stiffness import StiffnessExtractorConfig
+from tercap_drake.perception.contact import ContactConfig, ContactSensorConfig
+from tercap_drake.perception.efsm import EfsmConfig
+from tercap_drake.locomotion.gait import GaitConfig
+from tercap_drake.mapping.gp_map import GpMapConfig
+from tercap_drake.perception.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
+from tercap_drake.perception.observer import ObserverConfig
+from tercap_drake.planning.planner_system import PlannerSystemConfig
+from tercap_drake.robot.sim_robot import SimConfig
+from tercap_drake.perception.stiffness import StiffnessExtractorConfig
 
 LOCALISATION_SOURCES = ("camera", "odometry", "truth")
 
@@ -142,7 +142,7 @@ class RunConfig:
         if self.perception.localisation not in LOCALISATION_SOURCES:
             raise ConfigError(f"perception.localisation: '{self.perception.localisation}' is not one of "
                               f"{', '.join(LOCALISATION_SOURCES)}")
-        from tercap_drake.terrain import FOOT_GEOMETRIES
+        from tercap_drake.robot.terrain import FOOT_GEOMETRIES
         if self.sim.contact.foot_geometry not in FOOT_GEOMETRIES:
             raise ConfigError(f"sim.contact.foot_geometry: '{self.sim.contact.foot_geometry}' is not one of "
                               f"{', '.join(FOOT_GEOMETRIES)}")
@@ -158,12 +158,12 @@ class RunConfig:
 
     def _check_sections(self) -> None:
         """The stages' own checks (names, cross-field rules), as ConfigErrors naming the section."""
-        from hardware_interface.hebi_system import validate_config
-        from tercap_drake.daisy import NUM_LEGS
-        from tercap_drake.efsm import Phase
-        from tercap_drake.gp_map import COMBINES
-        from tercap_drake.planner import PLANNERS
-        from tercap_drake.planner_objective import MATERN_NUS
+        from tercap_drake.hardware_interface.hebi_system import validate_config
+        from tercap_drake.robot.daisy import NUM_LEGS
+        from tercap_drake.perception.efsm import Phase
+        from tercap_drake.mapping.gp_map import COMBINES
+        from tercap_drake.planning.planner import PLANNERS
+        from tercap_drake.planning.planner_objective import MATERN_NUS
         checks = [("perception.contact", self.perception.contact.validate),
                   ("planner.planner", self.planner.planner.validate)]
         for where, check in checks:
@@ -187,7 +187,7 @@ class RunConfig:
             raise ConfigError(f"mapping.num_legs: the Daisy has {NUM_LEGS} legs, got {m.num_legs}")
         if m.latency is not None and not m.latency >= 0:
             raise ConfigError(f"mapping.latency: must be null or non-negative, got {m.latency!r}")
-        from tercap_drake.planner_worker import WORKERS
+        from tercap_drake.planning.planner_worker import WORKERS
         if self.planner.worker not in WORKERS:
             raise ConfigError(f"planner.worker: expected one of {', '.join(WORKERS)}, got {self.planner.worker!r}")
         if self.planner.kind not in PLANNERS:

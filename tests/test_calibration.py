@@ -1,9 +1,9 @@
-"""Stiffness-scale calibration (tercap_drake.calibration, `tercap calibrate`): a walk that cannot
+"""Stiffness-scale calibration (tercap_drake.runs.calibration, `tercap calibrate`): a walk that cannot
 give a scale never replaces the one the pipeline loads."""
 
 import json
 
-from tercap_drake.calibration import MIN_PER_LEG, format_table, scale_problem
+from tercap_drake.runs.calibration import MIN_PER_LEG, format_table, scale_problem
 from tercap_drake.cli import main
 
 

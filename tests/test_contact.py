@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from tercap_drake.config import load_typed
-from tercap_drake.contact import (ContactConfig, ContactEstimator, ContactSensorConfig,
+from tercap_drake.perception.contact import (ContactConfig, ContactEstimator, ContactSensorConfig,
                                   ContactSensorSim, contact_from_grf, contact_from_sensor,
                                   estimate_contact, foot_forces_W, release_after, sensor_readings)
 

@@ -6,8 +6,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from tercap_drake import daisy as d
-from tercap_drake import daisy_model
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import daisy_model
 
 from conftest import SHARED_DAISY
 

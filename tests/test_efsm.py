@@ -12,8 +12,8 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from tercap_drake.config import load_typed
-from tercap_drake.daisy import TRIPODS
-from tercap_drake.efsm import (LND, SWG, TKO, WAS, EfsmConfig, EndEffectorStateMachine,
+from tercap_drake.robot.daisy import TRIPODS
+from tercap_drake.perception.efsm import (LND, SWG, TKO, WAS, EfsmConfig, EndEffectorStateMachine,
                                FootfallRecorder, efsm_step, efsm_tick, opposite_legs)
 from tercap_drake.messages import newer_than
 

@@ -1,4 +1,4 @@
-"""Soft-ground contact meshes of the foot and shank (tercap_drake.foot_mesh), checked as meshes
+"""Soft-ground contact meshes of the foot and shank (tercap_drake.robot.foot_mesh), checked as meshes
 and against Drake's contact with the model's fine sphere."""
 
 import collections
@@ -6,10 +6,10 @@ import collections
 import numpy as np
 import pytest
 
-from tercap_drake import daisy as d
-from tercap_drake import daisy_model
-from tercap_drake import foot_mesh as fm
-from tercap_drake.sinkage import foot_sinkage, static_stiffness
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import daisy_model
+from tercap_drake.robot import foot_mesh as fm
+from tercap_drake.robot.sinkage import foot_sinkage, static_stiffness
 
 
 def _edges_shared_twice(F) -> bool:
@@ -75,8 +75,8 @@ def test_simulated_daisy_has_soft_feet_filtered_by_material():
     the soft terrain only, while the sphere pairs with everything else."""
     from pydrake.geometry import Role
 
-    from tercap_drake import scenario as scn
-    from tercap_drake import sim_robot, terrain
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.robot import sim_robot, terrain
     sc = scn.load_scenario("mixed_terrain")
     diagram, h = sim_robot.build_simulated_daisy(sc, sim_robot.SimConfig())
     assert len(h.soft_foot_geometries) == d.NUM_LEGS

@@ -8,14 +8,14 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from tercap_drake import daisy as d
-from tercap_drake import paths
-from tercap_drake import scenario as scn
-from tercap_drake.gait import (Follower, GaitConfig, Handover, TripodGait, TripodGaitController,
+from tercap_drake.robot import daisy as d
+from tercap_drake.locomotion import paths
+from tercap_drake.robot import scenario as scn
+from tercap_drake.locomotion.gait import (Follower, GaitConfig, Handover, TripodGait, TripodGaitController,
                                cycloid, limit_angle, next_step)
 from tercap_drake.messages import Path
 from tercap_drake.run_config import RunConfig
-from tercap_drake.walking import run_walk
+from tercap_drake.runs.walking import run_walk
 
 from conftest import FULL
 
@@ -273,7 +273,7 @@ def test_a_failing_simulation_keeps_what_was_measured(command, tmp_path, monkeyp
     """Drake raising in a step (a solver failure) stops the run there: the command exits 1
     naming the failure, and the footfalls, trajectory, metrics (and for explore the map) up to
     then are all written."""
-    from diagrams.simulation import SimulationDiagram
+    from tercap_drake.diagrams.simulation import SimulationDiagram
     from tercap_drake.cli import main
 
     class FailingSimulator:  # Drake's Simulator, failing once simulated time passes 2.5 s

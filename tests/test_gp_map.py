@@ -1,4 +1,4 @@
-"""GP stiffness map core (tercap_drake.gp_map): exactness against scikit-learn, cut-off error,
+"""GP stiffness map core (tercap_drake.mapping.gp_map): exactness against scikit-learn, cut-off error,
 heap order, per-leg combination."""
 
 import math
@@ -8,10 +8,10 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 
 from tercap_drake.config import load_typed
-from tercap_drake.gp_map import (DENSE_BELOW, GpField, GpMapConfig, Observation, ObservationHeap,
+from tercap_drake.mapping.gp_map import (DENSE_BELOW, GpField, GpMapConfig, Observation, ObservationHeap,
                                  StiffnessGpMap, cutoff_radius, make_kernel, sklearn_kernel)
 from tercap_drake.messages import FootholdMeasurement
-from tercap_drake.scenario import MapGrid, load_scenario, map_grid
+from tercap_drake.robot.scenario import MapGrid, load_scenario, map_grid
 
 TOL = 1e-6
 
@@ -120,7 +120,7 @@ def test_each_update_is_within_the_row_bound(grid):
     """On a lawnmower field, one update leaves out most of V yet every entry of
     k(Xn, G) - L21 V (recovered as L22 V_new) is within 2 cutoff_tol k(0) of the full sum over
     the field's own V: the kernel cut-off plus the row bound."""
-    from tercap_drake.map_scoring import lawnmower_observations
+    from tercap_drake.mapping.map_scoring import lawnmower_observations
     cfg = GpMapConfig()
     obs = lawnmower_observations(load_scenario("majority_mattress"), lane=0.2, step=0.07)[:603]
     X, y = np.array([[o.x, o.y] for o in obs]), np.array([o.rho for o in obs])
@@ -344,7 +344,7 @@ def test_config_yaml_and_validation():
 
 
 def write_footfalls(path, X, rho, accepted):
-    from tercap_drake.records import FOOTFALL_COLUMNS, CsvRecorder
+    from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder
     with CsvRecorder(path, FOOTFALL_COLUMNS) as rec:
         for i, ((x, y), r, a) in enumerate(zip(X, rho, accepted)):
             rec.write({"time": 0.1 * i, "leg": i % 6, "sequence": i, "x": x, "y": y, "K": 1e4,
@@ -357,7 +357,7 @@ def test_fit_kernel_recovers_hyperparameters_and_cli(tmp_path, capsys):
     import json
 
     from tercap_drake.cli import main
-    from tercap_drake.commands.fit_kernel import fit_kernel
+    from tercap_drake.cli.fit_kernel import fit_kernel
     rng = np.random.default_rng(10)
     n = 300
     X = rng.uniform(0, 3.0, (n, 2))

@@ -5,10 +5,10 @@ import json
 
 import numpy as np
 
-from diagrams.hardware import HardwareDiagram
-from hardware_interface.dry_run import make_imitation_group
-from hardware_interface.run_log import read_run_log
-from tercap_drake import scenario as scn
+from tercap_drake.diagrams.hardware import HardwareDiagram
+from tercap_drake.hardware_interface.dry_run import make_imitation_group
+from tercap_drake.hardware_interface.run_log import read_run_log
+from tercap_drake.robot import scenario as scn
 from tercap_drake.cli import main as tercap
 from tercap_drake.messages import Path
 from tercap_drake.run_config import RunConfig
@@ -51,8 +51,8 @@ def test_tercap_hardware_imitation_runs_logs_and_reports_its_rate(tmp_path, caps
 def test_tercap_hardware_without_a_robot_or_with_a_refusing_one_is_a_clear_error(tmp_path, capsys, monkeypatch):
     """No robot on the network, or one the hardware system refuses (here: no module info): one
     error line naming the problem, exit 1, nothing sent, and no traceback."""
-    import hardware_interface.hebi_system as hs
-    from hardware_interface.safety import HardwareStartupError
+    import tercap_drake.hardware_interface.hebi_system as hs
+    from tercap_drake.hardware_interface.safety import HardwareStartupError
 
     def no_robot(cfg):
         raise HardwareStartupError("cannot connect to the Daisy: 18 of 18 modules of family 'Daisy' not found")

@@ -17,12 +17,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from hardware_interface import safety
-from hardware_interface.dry_run import dry_run, make_imitation_group
-from hardware_interface.hebi_system import (HebiConfig, HebiHardwareSystem,
+from tercap_drake.hardware_interface import safety
+from tercap_drake.hardware_interface.dry_run import dry_run, make_imitation_group
+from tercap_drake.hardware_interface.hebi_system import (HebiConfig, HebiHardwareSystem,
                                             body_orientation_from_modules, connect_daisy)
-from hardware_interface.run_log import RunLogWriter, read_run_log
-from tercap_drake import daisy
+from tercap_drake.hardware_interface.run_log import RunLogWriter, read_run_log
+from tercap_drake.robot import daisy
 from tercap_drake.config import ConfigError, load_typed
 
 N = daisy.NUM_JOINTS

@@ -8,9 +8,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 
-from tercap_drake import daisy
+from tercap_drake.robot import daisy
 from tercap_drake.config import load_typed
-from tercap_drake.localisation import (
+from tercap_drake.perception.localisation import (
     LegOdometry, LegOdometryConfig, Localisation, LocalisationConfig, PoseConfig,
     TrackingCameraConfig, TrackingCameraSim, camera_noise, compose_map_pose, leg_odometry_step,
     odometry_drift, quaternion_to_rotation, rot_z, yaw_of)

@@ -1,12 +1,12 @@
-"""Map scoring (tercap_drake.map_scoring) and a synthetic map + scoring test on a scenario."""
+"""Map scoring (tercap_drake.mapping.map_scoring) and a synthetic map + scoring test on a scenario."""
 
 import numpy as np
 import pytest
 
-from tercap_drake.gp_map import GpMapConfig, StiffnessGpMap
-from tercap_drake.map_scoring import (arena_mask, blobs, lawnmower_observations, score_map, stiff_cells,
+from tercap_drake.mapping.gp_map import GpMapConfig, StiffnessGpMap
+from tercap_drake.mapping.map_scoring import (arena_mask, blobs, lawnmower_observations, score_map, stiff_cells,
                                       walked_mask)
-from tercap_drake.scenario import ground_truth, load_scenario
+from tercap_drake.robot.scenario import ground_truth, load_scenario
 
 
 @pytest.fixture(scope="module")

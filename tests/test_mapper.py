@@ -10,11 +10,11 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
-from tercap_drake.map_io import plot_map_png, read_map_npz, write_map_npz
-from tercap_drake.mapper import GpStiffnessMapper, StiffnessMapVisualizer, draw_stiffness_map, prior_map
+from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.mapping.map_io import plot_map_png, read_map_npz, write_map_npz
+from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer, draw_stiffness_map, prior_map
 from tercap_drake.messages import FootholdMeasurement
-from tercap_drake.scenario import ground_truth, load_scenario, map_grid
+from tercap_drake.robot.scenario import ground_truth, load_scenario, map_grid
 
 
 @pytest.fixture(scope="module")

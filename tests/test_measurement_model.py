@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tercap_drake import scenario as scn
-from tercap_drake.commands import sweep
-from tercap_drake.measurement_model import (MeasurementModel, MeasurementModelConfig, fit_noise,
+from tercap_drake.robot import scenario as scn
+from tercap_drake.cli import sweep
+from tercap_drake.planning.measurement_model import (MeasurementModel, MeasurementModelConfig, fit_noise,
                                             full_lawnmower_length, run_measurement_model, stiff_at)
-from tercap_drake.planner import PlannerConfig
-from tercap_drake.random_arena import random_scenario
+from tercap_drake.planning.planner import PlannerConfig
+from tercap_drake.robot.random_arena import random_scenario
 
 
 def test_rho_drawn_from_ground_truth():
@@ -117,7 +117,7 @@ def test_explore_measurement_model_end_to_end(tmp_path, capsys):
     the ones the map holds and read the ground truth under them, and nothing simulated is
     written. Flags that need the physics are refused."""
     from tercap_drake.cli import main
-    from tercap_drake.records import read_footfalls
+    from tercap_drake.runs.records import read_footfalls
     out = tmp_path / "mm"
     cfg = tmp_path / "run.yaml"
     cfg.write_text("planner:\n  planner:\n    iterations: 5\n")  # a short CMA-ES keeps the test fast

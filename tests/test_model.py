@@ -6,13 +6,13 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.multibody.tree import JointActuatorIndex
 
-from tercap_drake import daisy as d
-from tercap_drake import daisy_model
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import daisy_model
 
 
 def test_committed_model_equals_generator_output():
     assert daisy_model.MODEL_PATH.read_text() == daisy_model.generate_sdf(), (
-        "models/daisy/daisy.sdf is stale: run `python -m tercap_drake.daisy_model`")
+        "models/daisy/daisy.sdf is stale: run `python -m tercap_drake.robot.daisy_model`")
 
 
 def test_model_mass_joints_and_actuators():

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from tercap_drake import daisy as d
-from tercap_drake import scenario as scn
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import RunConfig
 from tercap_drake.cli import main as tercap
-from tercap_drake.observer import EndEffectorStateObserver, LegDynamics, ObserverConfig, observe
+from tercap_drake.perception.observer import EndEffectorStateObserver, LegDynamics, ObserverConfig, observe
 
 RNG = np.random.default_rng(3)
 
@@ -92,7 +92,7 @@ def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot():
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import MultibodyForces
-    from tercap_drake import daisy_model
+    from tercap_drake.robot import daisy_model
     plant = MultibodyPlant(0.0)
     Parser(plant).AddModels(str(daisy_model.MODEL_PATH))
     plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
@@ -152,8 +152,8 @@ def test_walking_leg_in_the_air_reads_near_zero_against_contact_results():
     contact estimator's 8 N on-threshold (measured: max 5.9 N, 99 % below 3.3 N) while the
     quasi-static estimate of the same ticks reaches 10.8 N (a phantom contact), and in stance the
     estimate stays as close to the truth as before."""
-    from diagrams.simulation import SimulationDiagram
-    from tercap_drake import sim_robot
+    from tercap_drake.diagrams.simulation import SimulationDiagram
+    from tercap_drake.robot import sim_robot
     from tercap_drake.messages import Path
 
     sc = scn.load_scenario("flat_floor")

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tercap_drake import paths
-from tercap_drake import scenario as scn
+from tercap_drake.locomotion import paths
+from tercap_drake.robot import scenario as scn
 from tercap_drake.config import ConfigError
 
 

@@ -1,4 +1,4 @@
-"""CMA-ES planner core and planner LeafSystems (tercap_drake.planner, tercap_drake.planner_system)."""
+"""CMA-ES planner core and planner LeafSystems (tercap_drake.planning.planner, tercap_drake.planning.planner_system)."""
 
 import dataclasses
 import math
@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from tercap_drake import scenario as scn
-from tercap_drake.gait import GaitConfig, next_step, Follower
-from tercap_drake.gp_map import GpMapConfig, Observation, StiffnessGpMap
+from tercap_drake.robot import scenario as scn
+from tercap_drake.locomotion.gait import GaitConfig, next_step, Follower
+from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
 from tercap_drake.messages import Path
-from tercap_drake.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, WalkState,
+from tercap_drake.planning.planner import (KinematicGait, LocalPlanner, LocalTrace, PlannerConfig, WalkState,
                                   budget_penalty, cell_weights, cut_at, follow_fast, lawnmower_lanes,
                                   naive_trace, polyline_length)
-from tercap_drake.planner_system import PlannerSystemConfig, make_planner_system
+from tercap_drake.planning.planner_system import PlannerSystemConfig, make_planner_system
 
 SMALL = """
 arena: {size: [2.0, 2.0], resolution: 0.05}
@@ -74,7 +74,7 @@ def test_trace_with_the_planners_cutoffs_stays_within_1e4(adaptive):
 def test_trace_without_observations_and_batch_consistency():
     gp = GpMapConfig()
     sc = scn.parse_scenario(SMALL)
-    from tercap_drake.mapper import prior_map
+    from tercap_drake.mapping.mapper import prior_map
     snap = prior_map(gp, scn.map_grid(sc))
     lt = LocalTrace(snap, gp)
     rng = np.random.default_rng(3)
@@ -236,8 +236,8 @@ def test_lanes_and_cut():
 
 
 def test_cmaes_planner_tells_the_local_planner_how_much_budget_is_walked():
-    from tercap_drake.mapper import prior_map
-    from tercap_drake.planner import CmaesPlanner, LocalPlan
+    from tercap_drake.mapping.mapper import prior_map
+    from tercap_drake.planning.planner import CmaesPlanner, LocalPlan
     sc = scn.load_scenario("majority_mattress")
     seen = []
     planner = CmaesPlanner(PlannerConfig(objective="adaptive", distance_budget=10.0), sc.arena.size, (0.6, 0.6, 0.0))
@@ -355,8 +355,8 @@ def test_a_slow_replan_on_the_wall_clock_never_holds_the_update():
     import threading
     import time as _time
 
-    from tercap_drake.planner_system import PlannerSystem
-    from tercap_drake.planner_worker import CoreSpec
+    from tercap_drake.planning.planner_system import PlannerSystem
+    from tercap_drake.planning.planner_worker import CoreSpec
     release = threading.Event()
 
     class SlowCore:

@@ -6,7 +6,7 @@ import csv
 import numpy as np
 import pytest
 
-from hardware_interface.run_log import read_run_log
+from tercap_drake.hardware_interface.run_log import read_run_log
 from tercap_drake.cli import main as tercap
 
 

@@ -105,7 +105,7 @@ def test_progress_prints_plain_lines_in_a_log_and_a_bar_on_a_terminal():
     (with the status text), none on a terminal, where the tqdm bar is shown instead."""
     import io
 
-    from tercap_drake.commands.common import SimProgress
+    from tercap_drake.cli.common import SimProgress
 
     log = io.StringIO()
     p = SimProgress(20.0, "explore cmaes", status=lambda: "walked 1.0 / 15.3 m", stream=log)

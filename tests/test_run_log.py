@@ -12,9 +12,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
-from hardware_interface.run_log import (FIELDS, RunLogger, RunLogWriter, X_MB_to_list,
+from tercap_drake.hardware_interface.run_log import (FIELDS, RunLogger, RunLogWriter, X_MB_to_list,
                                         read_run_log)
-from tercap_drake import daisy
+from tercap_drake.robot import daisy
 
 N = daisy.NUM_JOINTS
 DT = 1.0 / 250.0

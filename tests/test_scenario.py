@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tercap_drake import scenario as scn
+from tercap_drake.robot import scenario as scn
 from tercap_drake.config import ConfigError
 
 REQUIRED = ("flat_floor", "mattress", "mixed_terrain", "majority_mattress")

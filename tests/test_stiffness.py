@@ -8,12 +8,12 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from tercap_drake import stiffness
+from tercap_drake.perception import stiffness
 from tercap_drake.config import ConfigError, load_typed
-from tercap_drake.efsm import EndEffectorStateMachine
+from tercap_drake.perception.efsm import EndEffectorStateMachine
 from tercap_drake.messages import FootfallSequence, Phase, frozen_array, newer_than
 from tercap_drake.run_config import RunConfig
-from tercap_drake.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor,
+from tercap_drake.perception.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor,
                                     StiffnessExtractorConfig, displacement, extract, fit_stiffness,
                                     fit_window, load_stiffness_scale, resolve_stiffness_scale,
                                     save_stiffness_scale, scale_from_measurements)

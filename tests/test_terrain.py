@@ -4,8 +4,8 @@ or at material edges (issue: foundation, terrain scenarios)."""
 
 import pytest
 
-from tercap_drake.scenario import Patch
-from tercap_drake.sinkage import TRIPOD_LOAD_N, foot_sinkage, static_stiffness
+from tercap_drake.robot.scenario import Patch
+from tercap_drake.robot.sinkage import TRIPOD_LOAD_N, foot_sinkage, static_stiffness
 
 
 @pytest.mark.parametrize("material", ["floor", "plank", "plate"])
@@ -87,8 +87,8 @@ def test_foam_mattress_edge_is_between_the_two(patches):
 def test_volume_mesh_tetrahedra_have_positive_volume_and_cover_the_region():
     import numpy as np
 
-    from tercap_drake import scenario as scn
-    from tercap_drake.terrain import layer_volume_mesh
+    from tercap_drake.robot import scenario as scn
+    from tercap_drake.robot.terrain import layer_volume_mesh
     sc = scn.load_scenario("majority_mattress")
     xs, ys, mats = scn.surface_tiling(sc)
     for name in ("mattress", "plank"):

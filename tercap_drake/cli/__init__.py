@@ -1,0 +1,74 @@
+"""The ``tercap`` command line.
+
+Each sub-command lives in ``tercap_drake/commands/<name>.py`` and provides ``HELP`` (one line),
+``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their command
+runs, so ``tercap --help`` is fast and one broken stage cannot take the others down.
+Documentation for each command: ``docs/commands/<name>.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tercap_drake.config import ConfigError
+from tercap_drake.robot.daisy import UnreachableTargetError
+
+# command name -> module under tercap_drake.cli
+COMMANDS = {
+    "stand": "stand",
+    "walk": "walk",
+    "calibrate": "calibrate",
+    "explore": "explore",
+    "sweep": "sweep",
+    "fit-kernel": "fit_kernel",
+    "replay": "replay",
+    "hardware": "hardware",
+    "scenarios": "scenarios",
+}
+
+HELP = {
+    "stand": "static contact experiment: observer GRFs vs Drake contact forces (thesis 5.3.3)",
+    "walk": "walk a path with the tripod gait and measure the footfalls",
+    "calibrate": "rebuild the per-leg stiffness scale t_k on the reference material (thesis 5.4.4)",
+    "explore": "the main job: closed-loop exploration with the GP map and the CMA-ES planner",
+    "sweep": "planner study over many random arenas with the fast measurement model",
+    "fit-kernel": "fit GP length scale and noise on a recorded footfalls.csv",
+    "replay": "feed a recorded log through the perception and mapping stages offline",
+    "hardware": "run the pipeline on a HEBI Daisy (or hebi-py's imitation group)",
+    "scenarios": "list the built-in terrain scenarios",
+}
+
+
+def _load(name: str):
+    return importlib.import_module(f"tercap_drake.cli.{COMMANDS[name]}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog="tercap",
+        description="TerCAP on Drake: find stiff objects buried in soft ground by walking on it.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    chosen = argv[0] if argv and argv[0] in COMMANDS else None
+    for name in COMMANDS:
+        p = sub.add_parser(name, help=HELP[name], description=HELP[name])
+        if name == chosen:
+            _load(name).add_arguments(p)
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help()
+        return 2
+    try:
+        return int(_load(args.command).run(args) or 0)
+    except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take
+        print(f"tercap {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tercap {args.command}: interrupted; data written so far is kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""Shared pieces of the ``tercap`` sub-commands: common flags, output folders."""
+
+import argparse
+import math
+import pathlib
+import sys
+
+from tercap_drake.robot import scenario as scn
+from tercap_drake.config import ConfigError
+from tercap_drake.run_config import load_run_config
+
+
+def _number(kind, test, what):
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}")
+        if not test(v):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return v
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+# argparse types: a bad value is a usage error naming the flag (exit 2), not a traceback later
+positive_float = _number(float, lambda v: v > 0 and math.isfinite(v), "a positive number")
+finite_float = _number(float, math.isfinite, "a finite number")
+unit_float = _number(float, lambda v: 0 <= v <= 1, "in [0, 1]")
+positive_int = _number(int, lambda v: v >= 1, "a positive integer")
+nonneg_int = _number(int, lambda v: v >= 0, "a non-negative integer")
+
+
+def add_scenario_arg(parser, default: str) -> None:
+    parser.add_argument("--scenario", default=default,
+                        help=f"built-in scenario name or path to a scenario YAML (default: {default};"
+                             " `tercap scenarios` lists them)")
+
+
+def add_output_args(parser, default_out: str, meshcat: bool = True, replay: bool = True) -> None:
+    parser.add_argument("--out", default=default_out, help=f"output folder (default: {default_out})")
+    parser.add_argument("--config", default=None, help="run configuration YAML (see docs/configuration.md)")
+    if meshcat:
+        parser.add_argument("--meshcat", action="store_true",
+                            help="show the run live in Meshcat (prints the URL; localhost only)")
+    if replay:
+        parser.add_argument("--replay", default=None, metavar="FILE.html",
+                            help="write a standalone Meshcat HTML replay of the run")
+
+
+def setup(args):
+    """Scenario, run config and output folder from the common flags."""
+    scenario = scn.load_scenario(args.scenario)
+    config = load_run_config(getattr(args, "config", None))
+    return scenario, config, make_out_dir(args.out)
+
+
+def make_out_dir(path) -> pathlib.Path:
+    """The output folder, created if needed; ConfigError (a usage error) if it cannot be."""
+    out = pathlib.Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ConfigError(f"--out {out}: exists and is not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"--out {out}: cannot create the folder ({e.strerror})") from None
+    return out
+
+
+def run_status(metrics: dict) -> int:
+    """Exit status of a simulated run: 1 if the robot fell or the simulation failed (the error
+    is printed on stderr; everything measured until then was written), else 0."""
+    if metrics.get("error"):
+        print(f"error: {metrics['error']} (everything measured until then is written above)", file=sys.stderr)
+    return 1 if metrics["fell"] or metrics.get("error") else 0
+
+
+def meshcat_if_asked(args):
+    if getattr(args, "meshcat", False) or getattr(args, "replay", None):
+        from tercap_drake.diagrams.simulation import make_meshcat
+        m = make_meshcat()
+        if getattr(args, "meshcat", False):
+            print(f"Meshcat: {m.web_url()}", flush=True)
+        return m
+    return None
+
+
+from tercap_drake.runs.progress import SimProgress  # noqa: E402,F401  (the commands' progress bars)

@@ -1,0 +1,164 @@
+"""``tercap sweep``: planner study over many random arenas with the fast measurement model.
+
+Each job is one (arena, planner, seed): ``random_arena.random_scenario(arena)`` walked in
+closed loop by ``measurement_model.run_measurement_model`` with a distance budget of
+``--budget-frac`` of the arena's full predetermined lawnmower. Jobs run in a process pool
+(``spawn``: each worker builds its own objects); rows are written to ``sweep.csv`` as jobs
+finish, then ``summary.json`` and ``recall_vs_distance.png``. docs/commands/sweep.md.
+"""
+
+import dataclasses
+import pathlib
+
+from tercap_drake.cli import common
+
+HELP = "planner study over many random arenas with the fast measurement model"
+
+COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m", "recall", "rmse",
+           "iou_stiff", "false_positive_blobs", "footholds", "objects", "replans", "wall_s"]
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scenarios", type=common.positive_int, default=20, help="number of random arenas (default 20)")
+    parser.add_argument("--first-scenario", type=common.nonneg_int, default=0, help="seed of the first arena (default 0)")
+    parser.add_argument("--planners", default="cmaes,adaptive,lawnmower",
+                        help="comma-separated: cmaes, adaptive, lawnmower (default: all three)")
+    parser.add_argument("--seeds", type=common.positive_int, default=1, help="seeds per arena and planner (default 1)")
+    parser.add_argument("--budget-frac", type=common.positive_float, default=0.5,
+                        help="distance budget as a fraction of the full lawnmower path (default 0.5)")
+    parser.add_argument("--checkpoints", type=common.positive_int, default=10, help="map scores per run (default 10)")
+    parser.add_argument("--iterations", type=common.positive_int, default=None, help="CMA-ES iterations n (default: thesis 100)")
+    parser.add_argument("--population", type=common.positive_int, default=None, help="CMA-ES population p (default: thesis 10)")
+    parser.add_argument("--workers", type=common.positive_int, default=2, help="worker processes (1: in this process; default 2)")
+    parser.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
+
+
+def _job(job: tuple) -> list[dict]:
+    """One (arena, planner, seed) run; returns its CSV rows (module level: picklable)."""
+    arena, planner, seed, frac, checkpoints, overrides = job
+    from tercap_drake.planning.measurement_model import full_lawnmower_length, run_measurement_model
+    from tercap_drake.planning.planner import PlannerConfig
+    from tercap_drake.robot.random_arena import random_scenario
+    sc = random_scenario(arena)
+    budget = frac * full_lawnmower_length(sc)
+    cfg = dataclasses.replace(PlannerConfig(), **overrides)
+    r = run_measurement_model(sc, planner, seed, budget, planner_cfg=cfg, checkpoints=checkpoints)
+    base = {"arena": arena, "planner": planner, "seed": seed, "budget_m": budget, "objects": len(sc.buried),
+            "replans": r["replans"], "wall_s": r["wall_s"]}
+    return [{**base, **row} for row in r["rows"]]
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Median and quartiles of the scores at the budget (last checkpoint) per planner, and
+    paired comparisons on the same arena and seed."""
+    import numpy as np
+    last: dict = {}
+    for r in rows:
+        key = (r["planner"], r["arena"], r["seed"])
+        if key not in last or float(r["checkpoint_m"]) > float(last[key]["checkpoint_m"]):
+            last[key] = r
+    planners = sorted({k[0] for k in last})
+    out = {"planners": {}, "arenas": len({k[1] for k in last}), "seeds": len({k[2] for k in last})}
+    for p in planners:
+        runs = [v for k, v in last.items() if k[0] == p]
+        entry = {"runs": len(runs)}
+        for m in ("recall", "rmse", "iou_stiff", "false_positive_blobs", "distance_m", "footholds"):
+            v = np.array([float(r[m]) for r in runs])
+            entry[m] = {"median": float(np.median(v)), "q25": float(np.percentile(v, 25)),
+                        "q75": float(np.percentile(v, 75)), "mean": float(np.mean(v))}
+        out["planners"][p] = entry
+    for a in planners:
+        for b in planners:
+            if a >= b:
+                continue
+            pairs = [(last[(a, ar, s)], last[(b, ar, s)]) for (p, ar, s) in last if p == a and (b, ar, s) in last]
+            if pairs:
+                out.setdefault("paired", {})[f"{a}_vs_{b}"] = {
+                    "pairs": len(pairs),
+                    "recall_wins": sum(float(x["recall"]) > float(y["recall"]) for x, y in pairs),
+                    "recall_ties": sum(float(x["recall"]) == float(y["recall"]) for x, y in pairs),
+                    "rmse_wins": sum(float(x["rmse"]) < float(y["rmse"]) for x, y in pairs)}
+    return out
+
+
+def plot(rows: list[dict], path: pathlib.Path) -> None:
+    """Median and IQR band of recall and RMSE against the distance walked, per planner, and the
+    mean as a dashed line (recall is quantised per arena: medians of similar planners tie)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for p in sorted({r["planner"] for r in rows}):
+        sel = [r for r in rows if r["planner"] == p]
+        marks = sorted({round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) for r in sel})
+        for ax, metric in zip(axes, ("recall", "rmse")):
+            med, lo, hi, dist, mean = [], [], [], [], []
+            for m in marks:
+                pts = [r for r in sel if round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) == m]
+                v = np.array([float(r[metric]) for r in pts])
+                med.append(np.median(v))
+                mean.append(np.mean(v))
+                lo.append(np.percentile(v, 25))
+                hi.append(np.percentile(v, 75))
+                dist.append(np.median([float(r["distance_m"]) for r in pts]))
+            line, = ax.plot(dist, med, marker="o", ms=3, label=f"{p} median")
+            ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{p} mean")
+            ax.fill_between(dist, lo, hi, color=line.get_color(), alpha=0.2)
+    axes[0].set_ylabel("recall of buried objects [-]")
+    axes[1].set_ylabel("map RMSE vs ground truth [rho]")
+    for ax in axes:
+        ax.set_xlabel("distance walked [m]")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    n = len({(r["arena"], r["seed"]) for r in rows})
+    fig.suptitle(f"Median (IQR band) and mean (dashed) over {n} arena x seed runs per planner "
+                 "(fast measurement model)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    from tercap_drake.config import ConfigError
+    from tercap_drake.runs.records import CsvRecorder, write_json
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    bad = [p for p in planners if p not in ("cmaes", "adaptive", "lawnmower")]
+    if bad or not planners:
+        raise ConfigError(f"--planners: unknown {bad or planners} (choose from cmaes, adaptive, lawnmower)")
+    overrides = {k: v for k, v in (("iterations", args.iterations), ("population", args.population)) if v}
+    out = common.make_out_dir(args.out)
+    jobs = [(a, p, s, args.budget_frac, args.checkpoints, overrides)
+            for a in range(args.first_scenario, args.first_scenario + args.scenarios)
+            for s in range(1, args.seeds + 1) for p in planners]
+    rows = []
+    bar = common.SimProgress(len(jobs), "sweep", unit="runs")
+    with CsvRecorder(out / "sweep.csv", COLUMNS) as csv:
+        def take(result):
+            for row in result:
+                csv.write(row)
+            rows.extend(result)
+            bar(bar.done + 1)
+        if args.workers <= 1:
+            for j in jobs:
+                take(_job(j))
+        else:
+            import multiprocessing
+            with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+                for result in pool.imap_unordered(_job, jobs):
+                    take(result)
+    bar.close()
+    summary = summarise(rows)
+    summary.update({"budget_frac": args.budget_frac, "planner_overrides": overrides})
+    write_json(out / "summary.json", summary)
+    plot(rows, out / "recall_vs_distance.png")
+    for p, e in summary["planners"].items():
+        print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
+              f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
+              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})")
+    for k, v in summary.get("paired", {}).items():
+        lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
+        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost}, "
+              f"lower rmse {v['rmse_wins']} of {v['pairs']}")
+    print(f"csv: {out / 'sweep.csv'}\nsummary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
+    return 0

@@ -1,0 +1,183 @@
+"""GP stiffness mapper and map visualiser: the mapping stage's LeafSystems.
+
+Stage: mapping (thesis 6.2-6.3: GP updated online at 250 Hz from time-ordered observation
+heaps). Thin systems around the pure core in ``tercap_drake.mapping.gp_map``:
+
+* :class:`GpStiffnessMapper`: input ``foothold_measurements`` (outbox of FootholdMeasurement),
+  output ``stiffness_map`` (StiffnessMap). A periodic unrestricted update at ``rate_hz`` takes
+  the measurements with ids above the last handled one, queues the accepted ones with a finite
+  rho in the heap, applies what is due (everything queued, oldest first; with a ``latency``
+  only time <= now - latency) and publishes a new snapshot, only when something was applied.
+* :class:`StiffnessMapVisualizer`: draws the map into a ``pydrake.geometry.Meshcat`` at 2 Hz,
+  only when the map's version changed (:func:`draw_stiffness_map` does the drawing).
+
+GP and context. The GP (n x cells factors, up to ~150 MB) is not copied with the context: the
+abstract state holds a small frozen record whose GP holder returns itself from ``__deepcopy__``
+(Drake deep-copies abstract state on every clone and update). Consequences, by design:
+
+* a fresh context (``CreateDefaultContext``) or ``SetDefaultContext`` starts an empty map; the
+  GP is created at the first measurement, per context;
+* contexts cloned from a context that has a GP *share* it: run one simulation per context
+  (clone before the first measurement if you need independent copies);
+* the holder records the last id it applied, so evaluating the update twice for the same tick
+  (``CalcUnrestrictedUpdate`` without applying it) does not add a measurement twice.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import LeafSystem
+
+from tercap_drake.mapping.gp_map import GpMapConfig, StiffnessGpMap
+from tercap_drake.messages import Message, StiffnessMap, frozen_array, newer_than
+
+
+def prior_map(config: GpMapConfig, grid) -> StiffnessMap:
+    """The map before any measurement: prior mean and prior std everywhere."""
+    shape = (len(grid.y), len(grid.x))
+    legs = config.num_legs if config.per_leg else 0
+    std = np.sqrt(1.0 + (config.noise if config.std_includes_noise else 0.0))
+    return StiffnessMap(x=frozen_array(grid.x), y=frozen_array(grid.y),
+                        mean=frozen_array(np.full(shape, config.prior_mean)),
+                        std=frozen_array(np.full(shape, std)),
+                        leg_mean=frozen_array(np.full((legs,) + shape, config.prior_mean)),
+                        leg_std=frozen_array(np.full((legs,) + shape, std)), n_obs=0)
+
+
+class _GpHolder:
+    """The mutable GP map of one simulation; every copy Drake makes is this same object."""
+
+    def __init__(self, gp_map: StiffnessGpMap):
+        self.map = gp_map
+        self.last_id = 0
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __copy__(self):
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class _MapperMemory(Message):
+    last_id: int
+    snapshot: StiffnessMap
+    holder: _GpHolder | None = None
+
+
+class GpStiffnessMapper(LeafSystem):
+    """Foothold measurements in, GP stiffness map out (module docstring for state semantics)."""
+
+    def __init__(self, config: GpMapConfig, grid):
+        super().__init__()
+        self.config = config
+        self.grid = grid
+        self._u = self.DeclareAbstractInputPort("foothold_measurements", AbstractValue.Make(()))
+        self._memory = self.DeclareAbstractState(
+            AbstractValue.Make(_MapperMemory(0, prior_map(config, grid))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # ExecuteForcedEvents: offline use
+        self.DeclareAbstractOutputPort(
+            "stiffness_map", lambda: AbstractValue.Make(prior_map(config, grid)),
+            self.CalcStiffnessMap, prerequisites_of_calc={self.abstract_state_ticket(self._memory)})
+
+    def gp_map(self, context) -> StiffnessGpMap | None:
+        """The core map of this context (None before the first measurement)."""
+        h = context.get_abstract_state(self._memory).get_value().holder
+        return h.map if h is not None else None
+
+    def _update(self, context, state):
+        mem = context.get_abstract_state(self._memory).get_value()
+        holder = mem.holder
+        outbox = self._u.Eval(context) if self._u.HasValue(context) else ()
+        new = newer_than(outbox, holder.last_id if holder is not None else mem.last_id)
+        if holder is None:
+            if not new:
+                return
+            holder = _GpHolder(StiffnessGpMap(self.config, self.grid))
+        for m in new:
+            holder.map.push_measurement(m)
+        if new:
+            holder.last_id = max(holder.last_id, max(m.id for m in new))
+        t = context.get_time()
+        holder.map.process(now=t)
+        gp = holder.map
+        if holder is mem.holder and holder.last_id == mem.last_id and gp.version == mem.snapshot.version:
+            return  # nothing arrived, nothing due
+        # (a state that lags the holder, e.g. a second evaluation of one tick, is brought up to date)
+        snapshot = gp.snapshot(time=t) if gp.version != mem.snapshot.version else mem.snapshot
+        state.get_mutable_abstract_state(self._memory).set_value(
+            _MapperMemory(holder.last_id, snapshot, holder))
+
+    def CalcStiffnessMap(self, context, output):
+        output.set_value(context.get_abstract_state(self._memory).get_value().snapshot)
+
+
+# ---------------------------------------------------------------------- Meshcat heatmap
+
+def _tile_mesh(x, y, z):
+    """Vertices (3, 4 cells) and faces (3, 2 cells) of one flat square tile per grid cell."""
+    rx = 0.5 * (x[1] - x[0]) if len(x) > 1 else 0.025
+    ry = 0.5 * (y[1] - y[0]) if len(y) > 1 else 0.025
+    X, Y = np.meshgrid(x, y)
+    cx, cy = X.ravel(), Y.ravel()
+    corners = np.array([[-rx, -ry], [rx, -ry], [rx, ry], [-rx, ry]])
+    vx = (cx[:, None] + corners[None, :, 0]).ravel()
+    vy = (cy[:, None] + corners[None, :, 1]).ravel()
+    verts = np.asfortranarray(np.vstack([vx, vy, np.full(vx.shape, z)]))
+    base = 4 * np.arange(len(cx))[:, None]
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=0)
+    return verts, np.asfortranarray(faces.T.astype(np.int32))
+
+
+def _colors(values, vmin, vmax, cmap):
+    import matplotlib
+    rgba = matplotlib.colormaps[cmap](np.clip((np.ravel(values) - vmin) / (vmax - vmin), 0.0, 1.0))
+    return np.asfortranarray(np.repeat(rgba[:, :3], 4, axis=0).T)
+
+
+def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiffness_map",
+                       z: float = 0.003, show_std: bool = True, std_offset: float | None = None,
+                       cmap: str = "viridis", std_max: float = 1.0) -> None:
+    """Draw ``smap.mean`` (0..1) as coloured tiles at height ``z`` under ``path/mean`` and, with
+    ``show_std``, ``smap.std`` (0..std_max) under ``path/std`` shifted ``std_offset`` in x (by
+    default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh, a
+    SetObject), so it can be called repeatedly; the current meshes are part of
+    ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so a
+    replay page shows the last map drawn, not how it grew."""
+    x, y = np.asarray(smap.x), np.asarray(smap.y)
+    verts, faces = _tile_mesh(x, y, z)
+    meshcat.SetTriangleColorMesh(f"{path}/mean", verts, faces, _colors(smap.mean, 0.0, 1.0, cmap))
+    if show_std:
+        if std_offset is None:
+            std_offset = (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3
+        shifted = verts.copy(order="F")
+        shifted[0] += std_offset
+        meshcat.SetTriangleColorMesh(f"{path}/std", shifted, faces, _colors(smap.std, 0.0, std_max, cmap))
+
+
+class StiffnessMapVisualizer(LeafSystem):
+    """Input ``stiffness_map``; redraws it in Meshcat every ``period`` s when its version changed.
+    The last drawn version is kept on the system (a publish event cannot change state): one
+    visualiser per Meshcat scene and simulation."""
+
+    def __init__(self, meshcat: Meshcat, period: float = 0.5, path: str = "/stiffness_map", **draw_kw):
+        super().__init__()
+        self.meshcat = meshcat
+        self.path = path
+        self.draw_kw = draw_kw
+        self.drawn_version = None
+        self.draw_count = 0
+        self._u = self.DeclareAbstractInputPort("stiffness_map", AbstractValue.Make(None))
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
+
+    def _publish(self, context):
+        smap = self._u.Eval(context) if self._u.HasValue(context) else None
+        if smap is None or smap.version == self.drawn_version:
+            return
+        draw_stiffness_map(self.meshcat, smap, self.path, **self.draw_kw)
+        self.drawn_version = smap.version
+        self.draw_count += 1

@@ -1,0 +1,169 @@
+"""End-effector state observer (thesis 5.2, Fig 3, eq. 2).
+
+Stage: perception. Turns joint-space feedback (q, v, tau: what the HEBI API reports) and the
+localised base pose X_MB into Cartesian foot states:
+
+* ``p_BF``: foot (sphere centre) positions in the body frame B by forward kinematics;
+* ``p_MF``: the same in the map frame M, ``X_MB * p_BF``;
+* ``v_BF``: foot velocities relative to B, ``J v``;
+* ``F_B``: the force the ground exerts on each foot, in B, from the joint torques:
+  ``F_B = -(J^T)^-1 (tau + tau_g - tau_a)``, where ``tau_g`` is the generalized gravity force on
+  the leg's own links (gravity expressed in B through X_MB's rotation) and ``tau_a`` the torque
+  that accelerates the leg itself, ``M(q) vdot + C(q, v) v`` (rigid links plus the actuators'
+  reflected rotor inertia, chassis held still; ``vdot`` the backward difference of ``v`` over
+  the last two ticks). Removing the leg's weight is what lets a raised leg read ~0 N instead of the
+  thesis' -7..-10 N (Tables 2, 3); removing its inertia is what keeps a swinging or rising leg
+  near 0 N (uncompensated it read up to 8-9 N when decelerating, enough for a phantom contact:
+  on a recorded mixed-terrain walk the share of in-air ticks above 4 N fell from 6.7 % to
+  0.3 %). ``ObserverConfig.dynamics = False`` gives the quasi-static eq. 2 alone.
+
+The stage sees only what a real Daisy also gives; it never reads simulator internals. A leg at a
+kinematic singularity (stretched straight, e.g. all-zero joint readings before the first real
+feedback) gets NaN forces rather than a division by ~0.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot.daisy_kernels import foot_forces as foot_forces_kernel
+
+GRAVITY_M = np.array([0.0, 0.0, -d.GRAVITY])
+SINGULAR_DET = 1e-6  # m^3; the nominal stance has |det J| ~ 0.03
+
+
+@dataclasses.dataclass
+class ObserverConfig:
+    """``dynamics``: remove the legs' own inertial torques from the force estimate (needs ``v``
+    at a steady rate: the update rate ``rate_hz``, the EFSM's 250 Hz)."""
+    dynamics: bool = True
+    rate_hz: float = 250.0
+
+
+class LegDynamics:
+    """Joint torques that move the legs themselves, ``M(q) vdot + C(q, v) v`` (18), from the
+    Daisy model (``models/daisy/daisy.sdf``) with the chassis welded and gravity off (gravity
+    is ``daisy.gravity_torques_all``'s part). The mass matrix includes Drake's reflected rotor
+    inertia of the actuators, which the simulated and the real joints both have to drive."""
+
+    def __init__(self):
+        from pydrake.multibody.parsing import Parser
+        from pydrake.multibody.plant import MultibodyPlant
+
+        from tercap_drake.robot import daisy_model
+        plant = MultibodyPlant(0.0)
+        Parser(plant).AddModels(str(daisy_model.MODEL_PATH))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("chassis"))
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+        plant.Finalize()
+        self._plant, self._context = plant, plant.CreateDefaultContext()
+        joints = [plant.GetJointByName(n) for n in d.joint_names()]
+        self._qi = np.array([j.position_start() for j in joints])
+        self._vi = np.array([j.velocity_start() for j in joints])
+        self._q = np.zeros(plant.num_positions())
+        self._v = np.zeros(plant.num_velocities())
+
+    def torques(self, q, v, vdot) -> np.ndarray:
+        self._q[self._qi], self._v[self._vi] = q, v
+        self._plant.SetPositions(self._context, self._q)
+        self._plant.SetVelocities(self._context, self._v)
+        a = np.zeros_like(self._v)
+        a[self._vi] = vdot
+        tau = self._plant.CalcMassMatrix(self._context) @ a + self._plant.CalcBiasTerm(self._context)
+        return tau[self._vi]
+
+
+def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray, tau_a=None, J=None) -> np.ndarray:
+    """F_B (6x3): ground force on each foot in B from joint torques (eq. 2, gravity removed,
+    and the legs' own inertial torques ``tau_a`` (18) when given). ``J``: the foot Jacobians,
+    when the caller has them already."""
+    q = np.asarray(q, float)
+    tau = np.asarray(tau, float)
+    if tau_a is not None:
+        tau = tau - np.asarray(tau_a, float)
+    g_B = np.asarray(R_MB, float).T @ GRAVITY_M
+    J = d.foot_jacobians_all(q) if J is None else J
+    rhs = np.ascontiguousarray(tau + d.gravity_torques_all(q, g_B))
+    # A stretched or folded leg (|det J| ~ 0) cannot tell its foot force from its torques: its
+    # row is NaN (read as "no contact" downstream) instead of a huge, meaningless number.
+    return foot_forces_kernel(J, rhs, SINGULAR_DET)
+
+
+def observe(q, v, tau, X_MB: RigidTransform, tau_a=None):
+    """All observer outputs at once: p_BF, p_MF, v_BF, F_B (each 6x3); ``tau_a`` as in
+    :func:`foot_forces`."""
+    q = np.asarray(q, float)
+    v = np.asarray(v, float)
+    R = X_MB.rotation().matrix()
+    p_BF = d.foot_positions_all(q)
+    J = d.foot_jacobians_all(q)
+    v_BF = np.einsum("lij,lj->li", J, v.reshape(d.NUM_LEGS, 3))
+    p_MF = p_BF @ R.T + X_MB.translation()
+    return p_BF, p_MF, v_BF, foot_forces(q, tau, R, tau_a, J)
+
+
+class EndEffectorStateObserver(LeafSystem):
+    """Inputs ``q``, ``v``, ``tau`` (18) and ``X_MB``; outputs ``p_BF``, ``p_MF``, ``v_BF``,
+    ``F_B`` (18 each, leg-major 6x3). Outputs are computed on demand from the inputs and cached
+    together, so one evaluation serves all four ports. With ``config.dynamics`` a periodic update
+    at ``rate_hz`` keeps ``v`` and ``vdot = (v - v_prev) / (t - t_prev)`` of the ticks in
+    discrete state, and ``F_B`` uses the last stored ``vdot``: every reader (update events,
+    publishers, a test after ``AdvanceTo``) gets the same value, and a replayed log the same
+    numbers. The acceleration is thus one tick (4 ms) old; zero until two ticks were seen."""
+
+    def __init__(self, config: ObserverConfig | None = None):
+        super().__init__()
+        self.config = config or ObserverConfig()
+        self._q = self.DeclareVectorInputPort("q", d.NUM_JOINTS)
+        self._v = self.DeclareVectorInputPort("v", d.NUM_JOINTS)
+        self._tau = self.DeclareVectorInputPort("tau", d.NUM_JOINTS)
+        self._X = self.DeclareAbstractInputPort("X_MB", AbstractValue.Make(RigidTransform()))
+        inputs = {p.ticket() for p in (self._q, self._v, self._tau, self._X)}
+        self._dyn = None
+        if self.config.dynamics:
+            if not self.config.rate_hz > 0:
+                raise ValueError(f"ObserverConfig.rate_hz must be positive, got {self.config.rate_hz}")
+            self._dyn = LegDynamics()
+            # [v (18), vdot (18), t, v valid]
+            self._xd = self.DeclareDiscreteState(2 * d.NUM_JOINTS + 2)
+            # unrestricted, like the contact estimator and the EFSM: it reads v in the same
+            # context as they do (a discrete update would see a discrete plant's next state)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / self.config.rate_hz, 0.0, self._Remember)
+            inputs.add(self.xd_ticket())
+        self._cache = self.DeclareCacheEntry(
+            "observation",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros((4, d.NUM_LEGS, 3))),
+                          calc=self._CalcObservation),
+            prerequisites_of_calc=inputs)
+        cache_ticket = {self._cache.ticket()}
+        for k, name in enumerate(("p_BF", "p_MF", "v_BF", "F_B")):
+            self.DeclareVectorOutputPort(
+                name, d.NUM_JOINTS, lambda ctx, out, k=k: out.SetFromVector(
+                    self._cache.Eval(ctx)[k].ravel()), prerequisites_of_calc=cache_ticket)
+
+    def _Remember(self, context, state):
+        n = d.NUM_JOINTS
+        old = context.get_discrete_state_vector().get_value()
+        x = state.get_mutable_discrete_state().get_mutable_vector().get_mutable_value()
+        v, t = self._v.Eval(context), context.get_time()
+        dt = t - old[2 * n]
+        vdot = (v - old[:n]) / dt if old[-1] > 0.5 and dt > 1e-9 else np.zeros(n)
+        x[:n], x[n:2 * n] = v, np.where(np.isfinite(vdot), vdot, 0.0)  # NaN feedback: no inertia
+        x[2 * n:] = [t, 1.0]
+
+    def _tau_a(self, context, q, v):
+        n = d.NUM_JOINTS
+        vdot = context.get_discrete_state_vector().get_value()[n:2 * n]
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            return None  # NaN feedback: the quasi-static estimate (NaN where it is NaN too)
+        return self._dyn.torques(q, v, vdot)
+
+    def _CalcObservation(self, context, value):
+        q, v = self._q.Eval(context), self._v.Eval(context)
+        tau_a = self._tau_a(context, q, v) if self._dyn is not None else None
+        obs = observe(q, v, self._tau.Eval(context), self._X.Eval(context), tau_a)
+        value.set_value(np.array(obs))

@@ -1,0 +1,355 @@
+"""Stiffness extractor: one footfall sequence -> one foothold measurement (thesis 5.4, eqs. 8-9).
+
+Stage: perception, after the EFSM. For each completed FootfallSequence:
+
+1. displacement into the terrain relative to the latched footfall height, ``dz = R_z - z``
+   (eq. 8; positive as the foot sinks);
+2. pre-regression checks (5.4.2), in the thesis' order:
+
+   * Check 1, ``incomplete``: no LND or no WAS samples (fewer than ``min_lnd_samples`` /
+     ``min_was_samples``, 1 each as in the thesis): a missed transition. The EFSM's recovery
+     edges emit such sequences (cut short in LND, or begun at an unseen touch-down, which
+     records no LND samples). One LND sample is enough because a gait without double support
+     leaves LND after a tick or two; ``min_fit_samples`` guards the regression itself;
+   * Check 2, ``excessive_duration``: LND + WAS lasted longer than ``max_duration_factor`` x
+     ``half_cycle``. LND + WAS spans about half a gait cycle (touch-down to the other tripod's
+     touch-down). The thesis' half cycle is 1.5 s; the project's gait (``GaitConfig.period``
+     1.5 s for the full cycle) has 0.75 s, the default here: set ``half_cycle`` to
+     ``period / 2 + double_support`` of the gait actually run. Limit: 1.5 x 0.75 s = 1.125 s,
+     plus ``wait_allowance``: the pipeline sets it to the longest a weight shift may wait for a
+     landing foot to reach the ground (``GaitConfig.probe_depth / probe_speed``, 1 s), because
+     a stance that outlasted such a wait is still a clean measurement;
+   * Check 3, rigid surface: the extension ``max(dz) - min(dz)`` over the sequence is below
+     ``rigid_extension`` (4 mm: a foot sinks < 2 mm into floor or planks and centimetres into a
+     mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression, provided
+     the foot was pressed: a peak GRF below ``rigid_min_force`` (40 N, about 60 % of a tripod's
+     share of Daisy's weight) is rejected as ``light_load`` instead. Measured: every rigid
+     reading on planks and plates peaked at 85 N or more, while the soft footfalls read rigid
+     inside the mattress were a foot re-touching its own pit at 24-30 N;
+   * Check 4, ``discontinuity``: a time gap above ``max_time_gap`` or a sample-to-sample jump of
+     the GRF above ``max_force_jump`` or of dz above ``max_displacement_jump``;
+3. a least-squares line F = K dz + b over the window from touch-down (first LND sample) to the
+   weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
+   when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
+   by the quality gates ``rse`` (RSE = sqrt(SSR / (n - 2)) > 35) and ``mse`` (SSR / n > 85);
+   before the fit, a ramp that sank at least ``buried_min_extension`` (6 mm) but whose loaded
+   part (force above ``buried_fraction`` = 40% of its peak) extends less than
+   ``buried_max_loaded`` (2 mm) is rigid too (``buried_check``): the foot sank into a soft layer
+   and then stood on something hard under it (a buried plate). Measured with the handover gait
+   on majority_mattress: on a plate 2 cm under the surface the foot sinks 6-8 mm at 10-25 N
+   (up to ~25% of the peak), then 0-0.4 mm while the load climbs; on the mattress the part above
+   40% of the peak still sinks > 10 mm, also when the ramp ends in a load step (the other tripod
+   lifting) that a 65% fraction would take for a plate. One line fits such a kinked ramp badly, so
+   without this check the quality gates would reject exactly the footfalls that found the object;
+   likewise a fit that fails the gates but is at least ``stiff_ratio`` (3) times as stiff as the
+   leg's reference is kept (``fit = "stiff"``): its rho is small whatever the fit's error;
+4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
+   stiffness scale (Table 5 means by default).
+
+The stiffness scale file (``models/stiffness_scale.yaml``, written by the calibration command)::
+
+    t_k: [2075.0, 2322.0, 2457.0, 2646.0, 2272.0, 2303.0]   # N/m, leg order
+    source: "what produced it"
+    per_leg: [{mean: ..., sd: ..., min: ..., max: ..., count: ...}, ...]   # optional, 6 entries
+"""
+
+import dataclasses
+import math
+import pathlib
+
+import numpy as np
+import yaml
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from tercap_drake.config import ConfigError, load_typed
+from tercap_drake.robot.daisy import NUM_LEGS
+from tercap_drake.messages import (OUTBOX_LENGTH, FootfallSequence, FootholdMeasurement, Message,
+                                   Phase, newer_than, push_outbox)
+from tercap_drake.robot.scenario import MODELS_DIR
+
+THESIS_T_K = [2075.0, 2322.0, 2457.0, 2646.0, 2272.0, 2303.0]  # Table 5 means, N/m
+DEFAULT_SCALE_FILE = MODELS_DIR / "stiffness_scale.yaml"
+
+REJECT_REASONS = {
+    "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
+    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle + wait_allowance",
+    "non_finite_samples": "the sequence holds NaN or infinite heights or forces",
+    "light_load": "Check 3: barely sank, but the GRF peaked below rigid_min_force, too light to call it rigid",
+    "discontinuity": "Check 4: a time gap or a jump in GRF or displacement",
+    "short_fit_window": "fewer than min_fit_samples from touch-down to the WAS peak GRF",
+    "degenerate_fit": "no displacement variation in the fit window",
+    "non_finite_stiffness": "the regression gave a NaN or infinite stiffness",
+    "negative_stiffness": "the regressed stiffness K is zero or negative",
+    "rse": "residual standard error above max_rse",
+    "mse": "mean squared error above max_mse",
+}
+
+
+@dataclasses.dataclass
+class StiffnessExtractorConfig:
+    """Checks, gates and scale of the stiffness extractor (SI: m, s, N, N/m).
+
+    ``scale_file``: ``"auto"`` loads models/stiffness_scale.yaml when it exists and otherwise
+    uses ``t_k``; ``""`` always uses ``t_k``; anything else is a path that must exist."""
+    t_k: list[float] = dataclasses.field(default_factory=lambda: list(THESIS_T_K))
+    scale_file: str = "auto"
+    rate_hz: float = 50.0
+    min_lnd_samples: int = 1
+    min_was_samples: int = 1
+    min_fit_samples: int = 8
+    half_cycle: float = 0.75
+    max_duration_factor: float = 1.5
+    wait_allowance: float = 0.0     # [s] added to Check 2's limit (set from the gait's waits)
+    rigid_extension: float = 0.004
+    rigid_min_force: float = 40.0   # [N] a rigid reading needs a peak GRF at least this high
+    max_time_gap: float = 0.02
+    max_force_jump: float = 40.0
+    max_displacement_jump: float = 0.01
+    peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
+    buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
+    buried_fraction: float = 0.4   # "loaded": force above this fraction of the ramp's peak
+    buried_min_extension: float = 0.006  # the buried check needs a ramp that sank this far [m]
+    buried_max_loaded: float = 0.002     # ... and whose loaded part sank less than this [m]
+    stiff_ratio: float = 3.0    # a fit failing the gates is kept if K >= this x t_k (0: never)
+    max_rse: float = 35.0
+    max_mse: float = 85.0
+    outbox_length: int = OUTBOX_LENGTH
+
+
+@dataclasses.dataclass
+class LegScaleStats:
+    """Table 5 statistics of one leg's accepted mattress stiffnesses [N/m]."""
+    mean: float = math.nan
+    sd: float = math.nan
+    min: float = math.nan
+    max: float = math.nan
+    count: int = 0
+
+
+@dataclasses.dataclass
+class StiffnessScaleFile:
+    t_k: list[float] = dataclasses.field(default_factory=list)
+    source: str = ""
+    per_leg: list[LegScaleStats] = dataclasses.field(default_factory=list)
+
+
+# --------------------------------------------------------------------------- scale file
+
+def load_stiffness_scale(path) -> StiffnessScaleFile:
+    """Read a stiffness scale file; errors name the file and the key."""
+    scale = load_typed(StiffnessScaleFile, path=path)
+    if len(scale.t_k) != NUM_LEGS or not all(math.isfinite(v) and v > 0 for v in scale.t_k):
+        raise ConfigError(f"{path}: t_k: expected {NUM_LEGS} positive stiffnesses, got {scale.t_k}")
+    if scale.per_leg and len(scale.per_leg) != NUM_LEGS:
+        raise ConfigError(f"{path}: per_leg: expected {NUM_LEGS} entries, got {len(scale.per_leg)}")
+    return scale
+
+
+def save_stiffness_scale(path, t_k, stats=(), source: str = "") -> pathlib.Path:
+    """Write a stiffness scale file (``stats``: LegScaleStats per leg, or empty)."""
+    t_k = [float(v) for v in t_k]
+    if len(t_k) != NUM_LEGS or not all(math.isfinite(v) and v > 0 for v in t_k):
+        raise ValueError(f"save_stiffness_scale: t_k must be {NUM_LEGS} positive stiffnesses, got {t_k}")
+    data = {"t_k": t_k, "source": str(source),
+            "per_leg": [{k: (int(v) if k == "count" else float(v)) for k, v in dataclasses.asdict(s).items()}
+                        for s in stats]}
+    p = pathlib.Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text("# TerCAP stiffness scale: per-leg mattress stiffness t_k [N/m] (thesis eq. 9, Table 5)\n"
+                 + yaml.safe_dump(data, sort_keys=False))
+    return p
+
+
+def scale_from_measurements(measurements, source: str = ""):
+    """Table 5 from accepted deformable measurements: returns (t_k = per-leg means, stats)."""
+    stats, missing = [], []
+    for leg in range(NUM_LEGS):
+        K = np.array([m.K for m in measurements
+                      if m.leg == leg and m.accepted and not m.rigid and math.isfinite(m.K)])
+        if len(K) == 0:
+            missing.append(leg)
+            stats.append(LegScaleStats())
+            continue
+        stats.append(LegScaleStats(float(K.mean()), float(K.std(ddof=1)) if len(K) > 1 else 0.0,
+                                   float(K.min()), float(K.max()), int(len(K))))
+    if missing:
+        raise ValueError(f"scale_from_measurements: no accepted deformable footfall for legs {missing}")
+    return [s.mean for s in stats], stats
+
+
+def resolve_stiffness_scale(config: StiffnessExtractorConfig):
+    """The t_k the pipeline uses and where it came from: (t_k, source)."""
+    if config.scale_file == "":
+        return [float(v) for v in config.t_k], "config"
+    path = DEFAULT_SCALE_FILE if config.scale_file == "auto" else pathlib.Path(config.scale_file)
+    if config.scale_file == "auto" and not path.is_file():
+        return [float(v) for v in config.t_k], "config"
+    return [float(v) for v in load_stiffness_scale(path).t_k], str(path)
+
+
+# --------------------------------------------------------------------------- pure core
+
+def displacement(sequence: FootfallSequence) -> np.ndarray:
+    """Eq. 8: dz = R_z - z (positive into the terrain)."""
+    return sequence.R[2] - np.asarray(sequence.z, float)
+
+
+def fit_window(sequence: FootfallSequence, peak_drop: float = 0.1) -> slice:
+    """Touch-down (first sample) to the weight-acceptance peak of the GRF, inclusive.
+
+    The thesis fits up to "the maximum GRF in WAS" (5.4.3). On a walking robot the force can
+    rise again late in WAS when the other tripod lands or the body lurches, which has nothing
+    to do with this foot's loading; so the window ends at the first peak of the loading ramp:
+    the running maximum of the GRF once the force has fallen ``peak_drop`` (a fraction) below
+    it (peaks below 60% of the largest force of the sequence's first 80 % do not count; the last
+    fifth is left out of that maximum because the other tripod's landing can push this foot
+    hard just before TKO, which hid the acceptance peak of 4 of 225 calibration footfalls: the
+    fit then took the whole stance, K ~1900 N/m instead of ~3100). When it never falls that
+    far, this is the thesis' plain maximum (over LND and WAS)."""
+    phase = np.asarray(sequence.phase)
+    if not np.any(phase == Phase.WAS):
+        return slice(0, 0)
+    fz = np.asarray(sequence.fz, float)
+    floor = 0.6 * float(np.max(fz[:max(1, int(0.8 * len(fz)))]))  # a wobble early in the ramp is not the peak
+    best = 0
+    for k in range(1, len(fz)):
+        if fz[k] > fz[best]:
+            best = k
+        elif fz[k] < (1.0 - peak_drop) * fz[best] and fz[best] >= floor:
+            break
+    return slice(0, best + 1)
+
+
+def fit_stiffness(dz, fz):
+    """Least-squares F = K dz + b: returns (K, b, rse, mse)."""
+    dz, fz = np.asarray(dz, float), np.asarray(fz, float)
+    n = len(dz)
+    A = np.vstack([dz, np.ones(n)]).T
+    (K, b), *_ = np.linalg.lstsq(A, fz, rcond=None)
+    ssr = float(np.sum((fz - (K * dz + b)) ** 2))
+    return float(K), float(b), math.sqrt(ssr / (n - 2)) if n > 2 else math.nan, ssr / n
+
+
+def _measurement(seq, id, *, K=math.nan, rse=math.nan, mse=math.nan, rho=math.nan, rigid=False,
+                 reason="", fit=None):
+    t0 = float(seq.t[0]) if len(seq.t) else math.nan
+    return FootholdMeasurement(id=int(id), time=t0, leg=int(seq.leg), sequence=int(seq.sequence),
+                               x=float(seq.R[0]), y=float(seq.R[1]), K=float(K), rse=float(rse),
+                               mse=float(mse), rho=float(rho), rigid=bool(rigid),
+                               accepted=reason == "", reject_reason=reason,
+                               fit=fit if fit is not None else ("linear" if reason == "" else ""))
+
+
+def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig):
+    """Checks 1, 2 and 4 (Check 3, rigid, is decided by the caller between 2 and 4)."""
+    phase = np.asarray(seq.phase)
+    if (int(np.sum(phase == Phase.LND)) < max(c.min_lnd_samples, 1)
+            or int(np.sum(phase == Phase.WAS)) < max(c.min_was_samples, 1)
+            or not len(seq.t) == len(seq.z) == len(seq.fz) == len(phase)):
+        return "incomplete"
+    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * c.half_cycle + c.wait_allowance:
+        return "excessive_duration"
+    if not (np.all(np.isfinite(dz)) and np.all(np.isfinite(seq.fz)) and np.all(np.isfinite(seq.t))):
+        return "non_finite_samples"
+    return None
+
+
+def _discontinuous(seq, dz, c: StiffnessExtractorConfig) -> bool:
+    return bool(np.max(np.diff(seq.t)) > c.max_time_gap
+                or np.max(np.abs(np.diff(seq.fz))) > c.max_force_jump
+                or np.max(np.abs(np.diff(dz))) > c.max_displacement_jump)
+
+
+def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
+            *, t_k=None, id: int | None = None) -> FootholdMeasurement:
+    """One footfall's measurement (module docstring). ``t_k`` defaults to ``config.t_k`` (the
+    core reads no file; see :func:`resolve_stiffness_scale`); ``id`` to the sequence's id."""
+    c = config
+    t_k = c.t_k if t_k is None else t_k
+    id = sequence.id if id is None else id
+    dz = displacement(sequence)
+    reason = _rejection_before_fit(sequence, dz, c)
+    if reason:
+        return _measurement(sequence, id, reason=reason)
+    pressed = float(np.max(sequence.fz)) >= c.rigid_min_force
+    if float(np.max(dz) - np.min(dz)) < c.rigid_extension:  # Check 3: rigid, accepted
+        if not pressed:
+            return _measurement(sequence, id, reason="light_load")
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid")
+    if _discontinuous(sequence, dz, c):
+        return _measurement(sequence, id, reason="discontinuity")
+    w = fit_window(sequence, c.peak_drop)
+    dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
+    if len(dzw) < max(c.min_fit_samples, 3):
+        return _measurement(sequence, id, reason="short_fit_window")
+    ext, loaded = float(np.ptp(dzw)), loaded_extension(dzw, fzw, c.buried_fraction)
+    # A linear spring spends (1 - buried_fraction) of its displacement on the loaded part; a foot
+    # standing on a plate under a soft layer spends almost none.
+    if (c.buried_check and pressed and ext >= c.buried_min_extension and loaded < c.buried_max_loaded
+            and loaded < 0.15 * ext):
+        # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
+    if ext <= 0.0:
+        return _measurement(sequence, id, reason="degenerate_fit")
+    K, _, rse, mse = fit_stiffness(dzw, fzw)
+    stats = dict(K=K, rse=rse, mse=mse)
+    if not math.isfinite(K):
+        return _measurement(sequence, id, reason="non_finite_stiffness", **stats)
+    if K <= 0.0:
+        return _measurement(sequence, id, reason="negative_stiffness", **stats)
+    gate = "rse" if rse > c.max_rse else "mse" if mse > c.max_mse else ""
+    rho = min(float(t_k[sequence.leg]) / K, 1.0)
+    if gate and c.stiff_ratio > 0 and K >= c.stiff_ratio * float(t_k[sequence.leg]):
+        # Far stiffer than the reference: the fit is poor (a kinked ramp: soft layer, then
+        # something hard), but no fit error turns K >= 3 t_k into "as soft as the mattress".
+        return _measurement(sequence, id, rho=rho, fit="stiff", **stats)
+    if gate:
+        return _measurement(sequence, id, reason=gate, **stats)
+    return _measurement(sequence, id, rho=rho, **stats)
+
+
+def loaded_extension(dz, fz, fraction: float = 0.5) -> float:
+    """How far the foot still sinks while the force climbs from ``fraction`` of its peak to the
+    peak [m]: a few millimetres when something hard lies under a soft layer."""
+    loaded = fz >= fraction * float(np.max(fz))
+    return float(np.ptp(dz[loaded])) if loaded.any() else math.nan
+
+
+# --------------------------------------------------------------------------- system
+
+@dataclasses.dataclass(frozen=True)
+class _ExtractorMemory(Message):
+    last_sequence_id: int = 0
+    next_id: int = 1
+    outbox: tuple = ()
+
+
+class StiffnessExtractor(LeafSystem):
+    """Input ``footfall_sequences`` (outbox of FootfallSequence), output
+    ``foothold_measurements`` (outbox of FootholdMeasurement, ids 1, 2, ...). Polls its input at
+    ``rate_hz`` and handles every sequence newer than the last one it saw. The stiffness scale
+    is resolved once, at construction (``t_k``, ``scale_source``)."""
+
+    def __init__(self, config: StiffnessExtractorConfig = StiffnessExtractorConfig()):
+        super().__init__()
+        self.config = config
+        self.t_k, self.scale_source = resolve_stiffness_scale(config)
+        self._u = self.DeclareAbstractInputPort("footfall_sequences", AbstractValue.Make(()))
+        self._memory = self.DeclareAbstractState(AbstractValue.Make(_ExtractorMemory()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
+        self.DeclareAbstractOutputPort("foothold_measurements", lambda: AbstractValue.Make(()),
+                                       self.CalcFootholdMeasurements,
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._memory)})
+
+    def _update(self, context, state):
+        mem = context.get_abstract_state(self._memory).get_value()
+        new = newer_than(self._u.Eval(context), mem.last_sequence_id)
+        if not new:
+            return
+        out = [extract(s, self.config, t_k=self.t_k, id=mem.next_id + k) for k, s in enumerate(new)]
+        state.get_mutable_abstract_state(self._memory).set_value(_ExtractorMemory(
+            new[-1].id, mem.next_id + len(out), push_outbox(mem.outbox, out, self.config.outbox_length)))
+
+    def CalcFootholdMeasurements(self, context, output):
+        output.set_value(context.get_abstract_state(self._memory).get_value().outbox)
