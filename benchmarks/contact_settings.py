@@ -62,7 +62,7 @@ def mattress_walk(contact: dict, footfalls: int, log_commands: bool = False):
     from tercap_drake.robot import scenario as scn
     from tercap_drake.runs.calibration import calibrate
     sc = scn.load_scenario("mattress")
-    r = calibrate(sc, run_config(contact), footfalls=footfalls, progress=False)
+    r = calibrate(sc, run_config(contact), footfalls=footfalls)
     return {"per_leg_mean_K": [p["mean"] for p in r["per_leg"]], "acceptance_rate": r["acceptance_rate"],
             "per_leg_sd_over_mean": [p["sd_over_mean"] for p in r["per_leg"]], "fell": r["fell"],
             "wall_time_s": r["wall_time_s"], "sim_time_s": r["sim_time_s"]}
@@ -73,9 +73,10 @@ def mixed_walk(contact: dict, seconds: float) -> dict:
     from tercap_drake.robot import scenario as scn
     from tercap_drake.runs.walking import run_walk
     sc = scn.load_scenario("mixed_terrain")
-    m = run_walk(sc, run_config(contact), paths.make_path("lawnmower", sc), path_name="lawnmower",
-                 duration=seconds, progress=False)
-    rows = [r for r in m["_log"].rows if r["accepted"]]
+    walk = run_walk(sc, run_config(contact), paths.make_path("lawnmower", sc), path_name="lawnmower",
+                    duration=seconds)
+    m = walk.metrics
+    rows = [r for r in walk.footfalls if r["accepted"]]
     return {"rows": rows, "classification_accuracy": m.get("classification_accuracy"),
             "efsm_complete_fraction": m.get("efsm_complete_fraction"), "fell": m["fell"],
             "realtime_factor": m["realtime_factor"]}

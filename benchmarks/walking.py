@@ -28,55 +28,59 @@ import numpy as np
 
 
 def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None):
+    """The main job's run (tercap_drake.runs.run.Run, as `tercap explore` builds it) for
+    ``seconds``, logging the gait's commands."""
     from pydrake.systems.primitives import VectorLogSink
 
-    from tercap_drake.diagrams.simulation import SimulationDiagram, make_meshcat
     from tercap_drake.robot import scenario as scn
-    from tercap_drake.runs.footfall_log import FootfallLog
     from tercap_drake.run_config import load_run_config
-    from tercap_drake.runs.walking import TrajectoryRecorder, run_until
+    from tercap_drake.runs import run as runs
 
     sc = scn.load_scenario(scenario_name)
     cfg = load_run_config(config_path)
-    meshcat = make_meshcat() if replay else None
-    sim = SimulationDiagram(sc, cfg, meshcat=meshcat, perception=True)
-    gait = sim.add_gait()
-    sim.add_mapper()
-    sim.add_planner()
-    log = sim.builder.AddSystem(VectorLogSink(36, cfg.gait.dt))
-    sim.builder.Connect(gait.GetOutputPort("desired_state"), log.get_input_port())
-    sim.build()
-    sim.simulator.Initialize()
-    sim.start_recording()
-    recorder = TrajectoryRecorder(sim)
-    footfalls = FootfallLog(sim)
+    if not cfg.planner.planner.distance_budget:
+        cfg.planner.planner.distance_budget = 12.0
+    log = []
+
+    def add_command_log(pipe):  # the gait's commands, for the open-loop replays
+        sink = pipe.builder.AddSystem(VectorLogSink(36, cfg.gait.dt))
+        pipe.builder.Connect(pipe.gait.GetOutputPort("desired_state"), sink.get_input_port())
+        log.append(sink)
+
+    run = runs.Run(runs.RunSpec("explore", cfg, sc, planner=True, duration=seconds, stop_when_done=False,
+                                replay="replay.html" if replay else None, add_systems=add_command_log))
     w0 = time.perf_counter()
-    run_until(sim, seconds, recorder=recorder, stop_when_done=False, on_sample=lambda s: footfalls.poll())
+    run.advance()
     wall = time.perf_counter() - w0
-    status = sim.eval(sim.planner, "planner_status")
-    data = log.FindLog(sim.simulator.get_context())
-    info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(footfalls.rows),
-            "accepted": int(sum(r["accepted"] for r in footfalls.rows))}
+    status = run.eval(run.pipe.planner, "planner_status")
+    data = log[0].FindLog(run.simulator.get_context())
+    rows = run.footfall_log.rows
+    info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(rows),
+            "accepted": int(sum(r["accepted"] for r in rows))}
+    run.close()
     return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 
 
 def plant_only(scenario_name: str, seconds: float, times, values, sim_config) -> tuple[float, float]:
+    from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from tercap_drake.diagrams.simulation import SimulationDiagram
+    from tercap_drake.diagrams.pipeline import ConnectDesiredState, Pipeline
+    from tercap_drake.diagrams.simulation import AddSimulatedDaisy
     from tercap_drake.robot import scenario as scn
 
     sc = scn.load_scenario(scenario_name)
-    sim = SimulationDiagram(sc, sim_config)
+    pipe = Pipeline(DiagramBuilder())
+    AddSimulatedDaisy(pipe, sc, sim_config)
     dt = times[1] - times[0]
     traj = PiecewisePolynomial.ZeroOrderHold(np.append(times, times[-1] + dt), np.hstack([values, values[:, -1:]]))
-    src = sim.builder.AddSystem(TrajectorySource(traj))
-    sim.connect_desired_state(src.get_output_port())
-    sim.build()
-    sim.simulator.Initialize()
+    src = pipe.builder.AddSystem(TrajectorySource(traj))
+    ConnectDesiredState(pipe, src.get_output_port())
+    _, simulator = pipe.Build()
+    simulator.Initialize()
     w0 = time.perf_counter()
-    sim.simulator.AdvanceTo(seconds)
+    simulator.AdvanceTo(seconds)
     wall = time.perf_counter() - w0
     return seconds / wall, wall
 

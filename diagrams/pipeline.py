@@ -1,9 +1,8 @@
-"""The TerCAP pipeline around any robot block (wiring only; DESIGN: diagrams/).
+"""The TerCAP pipeline around any robot block, wired the Drake way (wiring only; DESIGN: diagrams/).
 
-A robot block is any system with inputs ``desired_state`` (36) and ``tau_feedforward`` (18) and
-outputs ``q``, ``v``, ``tau`` (18) and ``body_orientation`` (4): the simulated Daisy
-(``diagrams.simulation``) or the HEBI system (``diagrams.hardware``). Everything downstream is
-the same stages, wired the same way:
+Each ``Add*`` function adds one stage to a ``DiagramBuilder``, connects it to what it reads and
+returns its system (or port), as Drake's own ``AddMultibodyPlant`` does; :class:`Pipeline` keeps
+what was added, so a run can read the stages' ports between simulator steps::
 
     robot --q,v,tau--> observer --F_B, p_MF--> contact estimator --contact--> EFSM
                            ^                                                   | footfall sequences
@@ -11,206 +10,316 @@ the same stages, wired the same way:
                                                                       stiffness extractor
     gait controller <--path-- planner <--stiffness_map-- GP mapper <--measurements--+
 
-Subclasses provide the robot, the localisation source and (optionally) the contact sensor.
+A robot block is any system with inputs ``desired_state`` (36) and ``tau_feedforward`` (18, may be
+left unconnected where the block reads it as zero) and outputs ``q``, ``v``, ``tau`` (18) and
+``body_orientation`` (4): the simulated Daisy (``diagrams.simulation``), the HEBI system
+(``diagrams.hardware``) or a log's playback (``diagrams.replay``); :func:`AddRobot` adds the one a
+:class:`RobotSpec` names.
+
+    pipe = Pipeline(builder := DiagramBuilder())
+    AddRobot(pipe, RobotSpec("sim", scenario=sc, sim=config.sim))
+    AddLocalisation(pipe, config.perception, start=sc.start)
+    AddPerception(pipe, config.perception)
+    AddGait(pipe, config.gait); AddFixedPath(pipe, path)
+    pipe.Build()
 """
+
+from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from tercap_drake.robot import daisy as d
+from tercap_drake.locomotion.gait import TripodGaitController
 from tercap_drake.perception.contact import ContactEstimator
 from tercap_drake.perception.efsm import EndEffectorStateMachine
-from tercap_drake.locomotion.gait import TripodGaitController
 from tercap_drake.perception.localisation import LegOdometry, Localisation
 from tercap_drake.perception.observer import EndEffectorStateObserver
-from tercap_drake.robot.scenario import map_grid
-from tercap_drake.perception.stiffness import StiffnessExtractor
+from tercap_drake.perception.stiffness import GaitTiming, StiffnessExtractor
+from tercap_drake.robot import daisy as d
 
 
-class PipelineDiagram:
-    """Base builder. ``config`` is a RunConfig; ``perception`` adds contact estimation, the EFSM
-    and the stiffness extractor (the localisation and observer are always there)."""
+@dataclasses.dataclass
+class RobotSpec:
+    """Which robot block (``kind``) and what it needs: ``sim`` a scenario and a SimConfig (and a
+    Meshcat for its visualiser); ``hardware`` a hebi-py group and a HebiConfig; ``playback`` a
+    recorded run log."""
+    kind: str                      # sim | hardware | playback
+    scenario: object = None
+    sim: object = None             # SimConfig
+    group: object = None           # hebi-py group (connect_daisy, make_imitation_group, SIL)
+    hardware: object = None        # HebiConfig
+    info: object = None            # hebi group info (hardware)
+    event_sink: object = None      # callback(t, kind, data) for the hardware's safety events
+    log: object = None             # RunLog (playback)
+    publish_period: float = 1.0 / 32.0
 
-    # When a replan is handed to the gait (planner_system): after the configured latency of
-    # simulated time, or (hardware) as soon as the worker is done.
-    planner_clock = "sim"
 
-    def __init__(self, config, *, meshcat=None, perception: bool = False):
-        self.config = config
-        self.meshcat = meshcat
-        self.builder = DiagramBuilder()
-        self.visualizer = None
-        self.gait = self.efsm = self.extractor = self.contact = self.mapper = self.planner = None
-        self.localisation = self.odometry_monitor = None
-        b = self.builder
-        self.robot = self._add_robot()
-        if self._feedforward_needed():
-            zero = b.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(d.NUM_JOINTS)))
-            b.Connect(zero.get_output_port(), self.robot.GetInputPort("tau_feedforward"))
-        # (a bare SimConfig, for robot-only diagrams, gets the default observer)
-        ocfg = config.perception.observer if hasattr(config, "perception") else None
-        self.observer = b.AddNamedSystem("observer", EndEffectorStateObserver(ocfg))
-        for port in ("q", "v", "tau"):
-            b.Connect(self.robot.GetOutputPort(port), self.observer.GetInputPort(port))
-        pcfg = config.perception if perception else None
-        self.X_MB_port = self._add_localisation(pcfg)
-        b.Connect(self.X_MB_port, self.observer.GetInputPort("X_MB"))
-        if pcfg is not None:
-            self._add_contact_efsm_extractor(pcfg)
-        self._add_visualizer()
+ROBOTS = ("sim", "hardware", "playback")
 
-    # ------------------------------------------------------------------ hooks
-    def _add_robot(self):
-        raise NotImplementedError
 
-    def _feedforward_needed(self) -> bool:
-        return True
+@dataclasses.dataclass
+class Pipeline:
+    """What a diagram holds, by stage; filled by the ``Add*`` functions, then :meth:`Build`."""
+    builder: DiagramBuilder
+    meshcat: object = None
+    robot: object = None
+    robot_kind: str = ""
+    handles: object = None          # simulation only: sim_robot.RobotHandles
+    scenario: object = None
+    X_MB_port: object = None
+    localisation: object = None
+    odometry_monitor: object = None
+    observer: object = None
+    contact: object = None
+    efsm: object = None
+    extractor: object = None
+    gait: object = None
+    mapper: object = None
+    planner: object = None
+    logger: object = None
+    visualizer: object = None
+    diagram: object = None
+    simulator: object = None
+    on_build: list = dataclasses.field(default_factory=list)  # callbacks(pipeline) after Build
 
-    def _add_localisation(self, pcfg):
-        raise NotImplementedError
+    def Build(self, realtime_rate: float = 0.0):
+        """Build the diagram and its Simulator; ``realtime_rate`` 1.0 paces it on the wall clock
+        (hardware). Returns (diagram, simulator)."""
+        self.diagram = self.builder.Build()
+        self.simulator = Simulator(self.diagram)
+        if realtime_rate > 0:
+            self.simulator.set_target_realtime_rate(realtime_rate)
+        for cb in self.on_build:
+            cb(self)
+        return self.diagram, self.simulator
 
-    def _contact_sensor_port(self, pcfg):
-        """Output port of 6 analog contact readings for ``contact.mode: sensor``."""
-        raise NotImplementedError(f"{type(self).__name__} has no binary contact sensor")
-
-    def _add_visualizer(self) -> None:
-        pass
-
-    # ------------------------------------------------------------------ shared wiring
-    def _add_camera_chain(self, pcfg, X_OP_port):
-        """Eq. 1: X_MB = X_MO X_OP X_PB from a tracked camera pose."""
-        loc = self.builder.AddNamedSystem("localisation", Localisation(pcfg.frames))
-        self.builder.Connect(X_OP_port, loc.GetInputPort("X_OP"))
-        self.localisation = loc
-        return loc.GetOutputPort("X_MB")
-
-    def _add_leg_odometry(self, pcfg, initial_xyz, initial_yaw):
-        """Vision-denied: stance-foot kinematics plus the IMU orientation; its contact input
-        comes from the contact estimator once that exists."""
-        odo_cfg = pcfg.odometry
-        if list(odo_cfg.initial_xyz) == [0.0, 0.0, 0.0]:
-            odo_cfg.initial_xyz = list(initial_xyz)
-            odo_cfg.initial_yaw = initial_yaw
-        odo = self.builder.AddNamedSystem("leg_odometry", LegOdometry(odo_cfg))
-        self.builder.Connect(self.robot.GetOutputPort("q"), odo.GetInputPort("q"))
-        self.builder.Connect(self.robot.GetOutputPort("body_orientation"), odo.GetInputPort("body_orientation"))
-        self.localisation = odo
-        return odo.GetOutputPort("X_MB")
-
-    def _add_contact_efsm_extractor(self, pcfg):
-        b = self.builder
-        self.contact = b.AddNamedSystem("contact_estimator", ContactEstimator(pcfg.contact))
-        if pcfg.contact.mode == "sensor":
-            b.Connect(self._contact_sensor_port(pcfg), self.contact.GetInputPort("contact_sensor"))
-        else:
-            b.Connect(self.observer.GetOutputPort("F_B"), self.contact.GetInputPort("F_B"))
-        if isinstance(self.localisation, LegOdometry):
-            b.Connect(self.contact.GetOutputPort("contact"), self.localisation.GetInputPort("contact"))
-        self.efsm = b.AddNamedSystem("efsm", EndEffectorStateMachine(pcfg.efsm, d.TRIPODS))
-        b.Connect(self.contact.GetOutputPort("contact"), self.efsm.GetInputPort("contact"))
-        b.Connect(self.observer.GetOutputPort("F_B"), self.efsm.GetInputPort("F_B"))
-        b.Connect(self.observer.GetOutputPort("p_MF"), self.efsm.GetInputPort("p_MF"))
-        self.extractor = b.AddNamedSystem("stiffness_extractor", StiffnessExtractor(pcfg.extractor))
-        b.Connect(self.efsm.GetOutputPort("footfall_sequences"), self.extractor.GetInputPort("footfall_sequences"))
-
-    def add_odometry_monitor(self, pcfg, initial_xyz, initial_yaw):
-        """Leg odometry alongside another localisation, to report its drift (needs perception)."""
-        if isinstance(self.localisation, LegOdometry):
-            self.odometry_monitor = self.localisation
-            return self.localisation
-        cfg = dataclasses.replace(pcfg.odometry, initial_xyz=list(initial_xyz), initial_yaw=initial_yaw)
-        odo = self.builder.AddNamedSystem("odometry_monitor", LegOdometry(cfg))
-        b = self.builder
-        b.Connect(self.robot.GetOutputPort("q"), odo.GetInputPort("q"))
-        b.Connect(self.robot.GetOutputPort("body_orientation"), odo.GetInputPort("body_orientation"))
-        b.Connect(self.contact.GetOutputPort("contact"), odo.GetInputPort("contact"))
-        self.odometry_monitor = odo
-        return odo
-
-    def connect_desired_state(self, port) -> None:
-        self.builder.Connect(port, self.robot.GetInputPort("desired_state"))
-
-    def add_gait(self, config=None) -> TripodGaitController:
-        """The tripod gait controller driving the robot from X_MB (its ``path`` input is left to
-        the caller: a fixed path source or a planner)."""
-        gait = self.builder.AddNamedSystem("gait", TripodGaitController(config or self.config.gait))
-        self.builder.Connect(self.X_MB_port, gait.GetInputPort("X_MB"))
-        if self.contact is not None:  # weight shifts wait for the landing feet (gait.Handover)
-            self.builder.Connect(self.contact.GetOutputPort("contact"), gait.GetInputPort("contact"))
-            if self.observer is not None:
-                self.builder.Connect(self.observer.GetOutputPort("F_B"), gait.GetInputPort("F_B"))
-        self.connect_desired_state(gait.GetOutputPort("desired_state"))
-        self.gait = gait
-        return gait
-
-    def add_fixed_path(self, path) -> None:
-        src = self.builder.AddNamedSystem("path", ConstantValueSource(AbstractValue.Make(path)))
-        self.builder.Connect(src.get_output_port(), self.gait.GetInputPort("path"))
-
-    def add_mapper(self, grid, config=None):
-        """The GP stiffness mapper fed by the stiffness extractor (needs ``perception``)."""
-        from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer
-        cfg = config or self.config.mapping
-        self.mapper = self.builder.AddNamedSystem("gp_mapper", GpStiffnessMapper(cfg, grid))
-        self.builder.Connect(self.extractor.GetOutputPort("foothold_measurements"),
-                             self.mapper.GetInputPort("foothold_measurements"))
-        if self.meshcat is not None:
-            vis = self.builder.AddNamedSystem("map_visualizer", StiffnessMapVisualizer(self.meshcat))
-            self.builder.Connect(self.mapper.GetOutputPort("stiffness_map"), vis.GetInputPort("stiffness_map"))
-        return self.mapper
-
-    def add_planner(self, scenario, config=None):
-        """A planner (CMA-ES, adaptive, lawnmower or waypoints) closing the loop from the map to
-        the gait controller. ``scenario`` gives the arena and the start pose."""
-        from tercap_drake.planning.planner_system import make_planner_system
-        cfg = config or self.config.planner
-        self.planner = self.builder.AddNamedSystem("planner", make_planner_system(
-            scenario, cfg, self.gait.config, self.config.mapping, clock=self.planner_clock))
-        b = self.builder
-        b.Connect(self.mapper.GetOutputPort("stiffness_map"), self.planner.GetInputPort("stiffness_map"))
-        b.Connect(self.X_MB_port, self.planner.GetInputPort("X_MB"))
-        b.Connect(self.gait.GetOutputPort("path_progress"), self.planner.GetInputPort("path_progress"))
-        b.Connect(self.planner.GetOutputPort("path"), self.gait.GetInputPort("path"))
-        return self.planner
-
-    def add_run_logger(self, writer, rate_hz: float = 250.0):
-        """Log the robot block's outputs, X_MB and the pipeline's measurements (flushed per
-        record: hardware_interface.run_log)."""
-        from tercap_drake.hardware_interface.run_log import RunLogger
-        events = [p for p in ("footfall_sequences", "foothold_measurements") if self._event_source(p)]
-        logger = self.builder.AddNamedSystem("run_logger", RunLogger(writer, rate_hz, event_ports=events))
-        b = self.builder
-        for port in ("q", "v", "tau", "body_orientation"):
-            b.Connect(self.robot.GetOutputPort(port), logger.GetInputPort(port))
-        if logger.HasInputPort("X_MB"):
-            b.Connect(self.X_MB_port, logger.GetInputPort("X_MB"))
-        for p in events:
-            b.Connect(self._event_source(p), logger.GetInputPort(p))
-        self.logger = logger
-        return logger
-
-    def _event_source(self, name):
-        if name == "footfall_sequences" and self.efsm is not None:
-            return self.efsm.GetOutputPort(name)
-        if name == "foothold_measurements" and self.extractor is not None:
-            return self.extractor.GetOutputPort(name)
-        return None
-
-    # ------------------------------------------------------------------ during a run
     def eval(self, system, port: str):
+        """An output port's value in the running simulation."""
         return system.GetOutputPort(port).Eval(system.GetMyContextFromRoot(self.simulator.get_context()))
 
+    def eval_port(self, port):
+        return port.Eval(port.get_system().GetMyContextFromRoot(self.simulator.get_context()))
 
-class ScenarioPipelineDiagram(PipelineDiagram):
-    """A pipeline on a scenario's arena (simulated or real robot): ``self.scenario`` gives the
-    map grid and the planner's arena and start pose."""
+    # The hooks below let the run recorders treat every pipeline the same.
+    def start_recording(self) -> None:
+        if self.visualizer is not None:
+            self.visualizer.StartRecording(set_transforms_while_recording=False)
 
-    def add_mapper(self, config=None):
-        return super().add_mapper(map_grid(self.scenario), config)
+    def save_replay(self, path):
+        """Stop recording and write Meshcat's self-contained HTML replay (None without one)."""
+        import pathlib
+        if self.visualizer is None:
+            return None
+        self.visualizer.StopRecording()
+        self.visualizer.PublishRecording()
+        path = pathlib.Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.meshcat.StaticHtml())
+        return path
 
-    def add_planner(self, config=None):
-        return super().add_planner(self.scenario, config)
+
+# --------------------------------------------------------------------------- robot block
+
+def AddRobot(pipe: Pipeline, spec: RobotSpec):
+    """The robot block a :class:`RobotSpec` names (the one block that differs between a
+    simulation, the real robot and a replayed log); returns it."""
+    if spec.kind == "sim":
+        from tercap_drake.diagrams.simulation import AddSimulatedDaisy
+        AddSimulatedDaisy(pipe, spec.scenario, spec.sim, publish_period=spec.publish_period)
+    elif spec.kind == "hardware":
+        from tercap_drake.diagrams.hardware import AddHebiDaisy
+        AddHebiDaisy(pipe, spec.group, spec.hardware, scenario=spec.scenario, info=spec.info,
+                     event_sink=spec.event_sink)
+    elif spec.kind == "playback":
+        from tercap_drake.diagrams.replay import AddLogPlayback
+        AddLogPlayback(pipe, spec.log)
+    else:
+        raise ValueError(f"robot kind must be one of {', '.join(ROBOTS)}, got {spec.kind!r}")
+    return pipe.robot
+
+
+def ConnectDesiredState(pipe: Pipeline, port) -> None:
+    pipe.builder.Connect(port, pipe.robot.GetInputPort("desired_state"))
+
+
+# --------------------------------------------------------------------------- perception
+
+def AddObserver(pipe: Pipeline, config=None) -> EndEffectorStateObserver:
+    """The end-effector state observer on the robot's q, v, tau and the pipeline's X_MB (which
+    :func:`AddLocalisation` provides; connected there)."""
+    b = pipe.builder
+    pipe.observer = b.AddNamedSystem("observer", EndEffectorStateObserver(config))
+    for port in ("q", "v", "tau"):
+        b.Connect(pipe.robot.GetOutputPort(port), pipe.observer.GetInputPort(port))
+    if pipe.X_MB_port is not None:
+        b.Connect(pipe.X_MB_port, pipe.observer.GetInputPort("X_MB"))
+    return pipe.observer
+
+
+def AddLocalisation(pipe: Pipeline, pcfg, *, X_OP_port=None, source: str | None = None):
+    """X_MB from ``source`` (default ``pcfg.localisation``): ``camera`` (eq. 1 on a tracked
+    camera pose ``X_OP_port``; in simulation the block's simulated camera, on the robot an input
+    port ``X_OP`` of the diagram), ``odometry`` (leg odometry with the IMU orientation, fed by the
+    contact estimator once :func:`AddPerception` adds one) or ``truth`` (the simulator's pose).
+    Returns the X_MB port (also in ``pipe.X_MB_port``; the observer is connected to it)."""
+    b = pipe.builder
+    source = source or pcfg.localisation
+    if source == "truth":
+        if not pipe.robot.HasOutputPort("X_WB"):
+            raise ValueError("localisation 'truth' exists only in simulation")
+        port = pipe.robot.GetOutputPort("X_WB")
+    elif source == "camera":
+        loc = b.AddNamedSystem("localisation", Localisation(pcfg.frames))
+        if X_OP_port is None and pipe.robot.HasOutputPort("X_WB"):
+            from tercap_drake.perception.localisation import TrackingCameraSim
+            camera = b.AddNamedSystem("tracking_camera", TrackingCameraSim(pcfg.camera, pcfg.frames))
+            b.Connect(pipe.robot.GetOutputPort("X_WB"), camera.GetInputPort("X_WB"))
+            X_OP_port = camera.GetOutputPort("X_OP")
+        if X_OP_port is not None:
+            b.Connect(X_OP_port, loc.GetInputPort("X_OP"))
+        else:  # the robot: an external pose source connects to the diagram's X_OP input
+            b.ExportInput(loc.GetInputPort("X_OP"), "X_OP")
+        pipe.localisation = loc
+        port = loc.GetOutputPort("X_MB")
+    elif source == "odometry":
+        pipe.localisation = _add_leg_odometry(pipe, pcfg, "leg_odometry")
+        port = pipe.localisation.GetOutputPort("X_MB")
+    else:
+        raise ValueError(f"localisation must be camera, odometry or truth, got {source!r}")
+    pipe.X_MB_port = port
+    if pipe.observer is not None:
+        b.Connect(port, pipe.observer.GetInputPort("X_MB"))
+    return port
+
+
+def _start_pose(pipe: Pipeline):
+    sc = pipe.scenario
+    if sc is None:
+        return [0.0, 0.0, d.NOMINAL_BODY_HEIGHT], 0.0
+    return [*sc.start.xy, d.NOMINAL_BODY_HEIGHT], sc.start.yaw
+
+
+def _add_leg_odometry(pipe: Pipeline, pcfg, name: str) -> LegOdometry:
+    cfg = pcfg.odometry
+    if list(cfg.initial_xyz) == [0.0, 0.0, 0.0]:  # unset: start where the scenario starts
+        xyz, yaw = _start_pose(pipe)
+        cfg = dataclasses.replace(cfg, initial_xyz=list(xyz), initial_yaw=yaw)
+    odo = pipe.builder.AddNamedSystem(name, LegOdometry(cfg))
+    pipe.builder.Connect(pipe.robot.GetOutputPort("q"), odo.GetInputPort("q"))
+    pipe.builder.Connect(pipe.robot.GetOutputPort("body_orientation"), odo.GetInputPort("body_orientation"))
+    if pipe.contact is not None:
+        pipe.builder.Connect(pipe.contact.GetOutputPort("contact"), odo.GetInputPort("contact"))
+    return odo
+
+
+def AddPerception(pipe: Pipeline, pcfg, gait_config=None, *, contact_sensor_port=None):
+    """Contact estimation (GRF threshold, or the binary sensor on ``contact_sensor_port``; in
+    simulation the block's simulated sensor), the EFSM and the stiffness extractor (its Check 2
+    timed by ``gait_config``, the gait that walks), after the observer (:func:`AddObserver`).
+    Returns the extractor."""
+    b = pipe.builder
+    pipe.contact = b.AddNamedSystem("contact_estimator", ContactEstimator(pcfg.contact))
+    if pcfg.contact.mode == "sensor":
+        if contact_sensor_port is None and pipe.handles is not None:
+            from tercap_drake.diagrams.simulation import AddContactSensorSim
+            contact_sensor_port = AddContactSensorSim(pipe, pcfg.contact_sensor)
+        if contact_sensor_port is None:
+            raise ValueError("perception.contact.mode 'sensor' needs a contact sensor port on this robot")
+        b.Connect(contact_sensor_port, pipe.contact.GetInputPort("contact_sensor"))
+    else:
+        b.Connect(pipe.observer.GetOutputPort("F_B"), pipe.contact.GetInputPort("F_B"))
+    if isinstance(pipe.localisation, LegOdometry):
+        b.Connect(pipe.contact.GetOutputPort("contact"), pipe.localisation.GetInputPort("contact"))
+    pipe.efsm = b.AddNamedSystem("efsm", EndEffectorStateMachine(pcfg.efsm, d.TRIPODS))
+    b.Connect(pipe.contact.GetOutputPort("contact"), pipe.efsm.GetInputPort("contact"))
+    b.Connect(pipe.observer.GetOutputPort("F_B"), pipe.efsm.GetInputPort("F_B"))
+    b.Connect(pipe.observer.GetOutputPort("p_MF"), pipe.efsm.GetInputPort("p_MF"))
+    timing = GaitTiming.of(gait_config) if gait_config is not None else GaitTiming()
+    pipe.extractor = b.AddNamedSystem("stiffness_extractor", StiffnessExtractor(pcfg.extractor, timing))
+    b.Connect(pipe.efsm.GetOutputPort("footfall_sequences"), pipe.extractor.GetInputPort("footfall_sequences"))
+    return pipe.extractor
+
+
+def AddOdometryMonitor(pipe: Pipeline, pcfg) -> LegOdometry:
+    """Leg odometry beside another localisation, to report its drift (after AddPerception)."""
+    if isinstance(pipe.localisation, LegOdometry):
+        pipe.odometry_monitor = pipe.localisation
+    else:
+        pipe.odometry_monitor = _add_leg_odometry(pipe, pcfg, "odometry_monitor")
+    return pipe.odometry_monitor
+
+
+# --------------------------------------------------------------------------- gait, map, planner
+
+def AddGait(pipe: Pipeline, config) -> TripodGaitController:
+    """The tripod gait controller driving the robot from X_MB; with perception, its weight
+    shifts wait for the landing feet (contact and F_B). Its ``path`` input is left to
+    :func:`AddFixedPath` or :func:`AddPlanner`."""
+    b = pipe.builder
+    pipe.gait = b.AddNamedSystem("gait", TripodGaitController(config))
+    b.Connect(pipe.X_MB_port, pipe.gait.GetInputPort("X_MB"))
+    if pipe.contact is not None:
+        b.Connect(pipe.contact.GetOutputPort("contact"), pipe.gait.GetInputPort("contact"))
+        b.Connect(pipe.observer.GetOutputPort("F_B"), pipe.gait.GetInputPort("F_B"))
+    ConnectDesiredState(pipe, pipe.gait.GetOutputPort("desired_state"))
+    return pipe.gait
+
+
+def AddFixedPath(pipe: Pipeline, path) -> None:
+    src = pipe.builder.AddNamedSystem("path", ConstantValueSource(AbstractValue.Make(path)))
+    pipe.builder.Connect(src.get_output_port(), pipe.gait.GetInputPort("path"))
+
+
+def AddMapping(pipe: Pipeline, config, grid):
+    """The GP stiffness mapper fed by the stiffness extractor (and, with Meshcat, its heat map)."""
+    from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer
+    b = pipe.builder
+    pipe.mapper = b.AddNamedSystem("gp_mapper", GpStiffnessMapper(config, grid))
+    b.Connect(pipe.extractor.GetOutputPort("foothold_measurements"), pipe.mapper.GetInputPort("foothold_measurements"))
+    if pipe.meshcat is not None:
+        vis = b.AddNamedSystem("map_visualizer", StiffnessMapVisualizer(pipe.meshcat))
+        b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), vis.GetInputPort("stiffness_map"))
+    return pipe.mapper
+
+
+def AddPlanner(pipe: Pipeline, scenario, config, gait_config, mapping_config, *, clock: str = "sim"):
+    """A planner (CMA-ES, adaptive, lawnmower or waypoints) closing the loop from the map to the
+    gait; ``clock``: ``sim`` hands a replan over after ``config.latency_s`` of simulated time,
+    ``wall`` (the robot) as soon as it is ready."""
+    from tercap_drake.planning.planner_system import make_planner_system
+    b = pipe.builder
+    pipe.planner = b.AddNamedSystem("planner", make_planner_system(scenario, config, gait_config, mapping_config,
+                                                                   clock=clock))
+    b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), pipe.planner.GetInputPort("stiffness_map"))
+    b.Connect(pipe.X_MB_port, pipe.planner.GetInputPort("X_MB"))
+    b.Connect(pipe.gait.GetOutputPort("path_progress"), pipe.planner.GetInputPort("path_progress"))
+    b.Connect(pipe.planner.GetOutputPort("path"), pipe.gait.GetInputPort("path"))
+    return pipe.planner
+
+
+def AddRunLogger(pipe: Pipeline, writer, rate_hz: float = 250.0):
+    """Log the robot block's outputs, X_MB and the pipeline's measurements (flushed per record:
+    hardware_interface.run_log)."""
+    from tercap_drake.hardware_interface.run_log import RunLogger
+    sources = {"footfall_sequences": pipe.efsm, "foothold_measurements": pipe.extractor}
+    events = [p for p, s in sources.items() if s is not None]
+    b = pipe.builder
+    pipe.logger = b.AddNamedSystem("run_logger", RunLogger(writer, rate_hz, event_ports=events))
+    for port in ("q", "v", "tau", "body_orientation"):
+        b.Connect(pipe.robot.GetOutputPort(port), pipe.logger.GetInputPort(port))
+    if pipe.logger.HasInputPort("X_MB") and pipe.X_MB_port is not None:
+        b.Connect(pipe.X_MB_port, pipe.logger.GetInputPort("X_MB"))
+    for p in events:
+        b.Connect(sources[p].GetOutputPort(p), pipe.logger.GetInputPort(p))
+    return pipe.logger
+
+
+def AddZeroFeedforward(pipe: Pipeline) -> None:
+    """Blocks that need their ``tau_feedforward`` input connected (the plant) get zeros."""
+    zero = pipe.builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(d.NUM_JOINTS)))
+    pipe.builder.Connect(zero.get_output_port(), pipe.robot.GetInputPort("tau_feedforward"))

@@ -1,28 +1,17 @@
-"""Offline replay diagram: a run log played back through observer, contact estimation, EFSM,
-stiffness extractor and GP mapper (wiring only). The recorded X_MB replaces the localisation."""
+"""A recorded run log played back as the robot block (wiring only; DESIGN: diagrams/): the log's
+q, v, tau and orientation at its own times, and its recorded X_MB in place of a localisation.
 
-from pydrake.systems.analysis import Simulator
+    pipe = Pipeline(DiagramBuilder())
+    AddLogPlayback(pipe, log)
+    AddLocalisation(...) is not needed: pipe.X_MB_port is the log's X_MB.
+"""
 
-from tercap_drake.diagrams.pipeline import PipelineDiagram
+from tercap_drake.diagrams.pipeline import Pipeline
 from tercap_drake.hardware_interface.log_playback import LogPlayback
 
 
-class ReplayDiagram(PipelineDiagram):
-    def __init__(self, log, config, grid):
-        self.log = log
-        super().__init__(config, perception=True)
-        self.add_mapper(grid)
-
-    def _add_robot(self):
-        return self.builder.AddNamedSystem("playback", LogPlayback(self.log))
-
-    def _feedforward_needed(self) -> bool:
-        return False
-
-    def _add_localisation(self, pcfg):
-        return self.robot.GetOutputPort("X_MB")
-
-    def build(self):
-        self.diagram = self.builder.Build()
-        self.simulator = Simulator(self.diagram)
-        return self.diagram, self.simulator
+def AddLogPlayback(pipe: Pipeline, log):
+    pipe.robot = pipe.builder.AddNamedSystem("playback", LogPlayback(log))
+    pipe.robot_kind = "playback"
+    pipe.X_MB_port = pipe.robot.GetOutputPort("X_MB")
+    return pipe.robot

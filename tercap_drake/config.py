@@ -22,6 +22,40 @@ class ConfigError(ValueError):
     """A configuration or scenario file is wrong; the message is one line naming the place."""
 
 
+# Value rules a configuration field may carry (``field(..., rule=...)``); NaN fails every rule,
+# inf passes "positive" and "non-negative" (e.g. max_rse: .inf switches that gate off). A list
+# value is checked element by element.
+RULES = {
+    "positive": lambda v: v > 0,
+    "non-negative": lambda v: v >= 0,
+    "in [0, 1]": lambda v: 0 <= v <= 1,
+    "in (0, 1)": lambda v: 0 < v < 1,
+    "at least 1": lambda v: v >= 1,
+}
+
+
+def field(default=dataclasses.MISSING, *, factory=dataclasses.MISSING, rule: str | None = None):
+    """A dataclass field with its default and its value rule (one of RULES) side by side, so the
+    range a key accepts is read where the key is defined (``run_config.check_values``)."""
+    if rule is not None and rule not in RULES:
+        raise ValueError(f"unknown rule {rule!r} (one of {', '.join(RULES)})")
+    return dataclasses.field(default=default, default_factory=factory, metadata={"rule": rule} if rule else {})
+
+
+def rules_of(cls, prefix: str = "") -> dict[str, str]:
+    """Dotted key -> rule for every field of a dataclass tree that has one."""
+    out = {}
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        if f.metadata.get("rule"):
+            out[key] = f.metadata["rule"]
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            out.update(rules_of(tp, key + "."))
+    return out
+
+
 def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
@@ -115,3 +149,49 @@ def load_typed(schema, *, path: str | pathlib.Path | None = None, text: str | No
         return yaml_load_typed(schema=schema, data=text) if raw else schema()
     except Exception as e:  # Drake's loader found something our walk did not
         raise ConfigError(f"{label}: {str(e).splitlines()[0]}") from None
+
+
+def parse_assignment(text: str, label: str = "--set") -> tuple[str, object]:
+    """``key=value`` (``--set mapping.noise=0.1``): the dotted key and the value read as YAML
+    (numbers, true/false, null, [lists], names)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"{label} {text!r}: expected KEY=VALUE, e.g. mapping.noise=0.1")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{label} {key}: not a YAML value ({str(e).splitlines()[0]})") from None
+    return key, value
+
+
+def set_key(cfg, key: str, value, label: str = "--set") -> None:
+    """Set the dotted ``key`` of a dataclass tree to ``value``, checked against the field's type
+    as a file's value would be (ConfigError naming the key). Floats given as integers become
+    floats; a mapping sets the keys of a section."""
+    parts = key.split(".")
+    obj = cfg
+    for i, part in enumerate(parts):
+        if not dataclasses.is_dataclass(obj):
+            raise ConfigError(f"{label} {key}: {'.'.join(parts[:i])} has no keys")
+        names = [f.name for f in dataclasses.fields(obj)]
+        if part not in names:
+            where = ".".join(parts[:i + 1])
+            raise ConfigError(f"{label} {where}: unknown key (allowed: {', '.join(names)})")
+        if i < len(parts) - 1:
+            obj = getattr(obj, part)
+    tp = typing.get_type_hints(type(obj))[parts[-1]]
+    try:
+        _check(value, tp, key)
+    except ConfigError as e:
+        raise ConfigError(f"{label} {e}") from None
+    if dataclasses.is_dataclass(tp):
+        section = getattr(obj, parts[-1])
+        for k, v in value.items():
+            set_key(section, k, v, label=f"{label} {key}.")
+        return
+    if tp is float and not isinstance(value, bool):
+        value = float(value)
+    elif typing.get_origin(tp) is list and typing.get_args(tp) and typing.get_args(tp)[0] is float:
+        value = [float(v) for v in value]
+    setattr(obj, parts[-1], value)

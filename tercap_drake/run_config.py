@@ -10,70 +10,23 @@ is built, instead of failing deep inside a run). ``docs/configuration.md`` lists
 import dataclasses
 import math
 
+from tercap_drake.config import RULES, ConfigError, load_typed, rules_of, set_key
 from tercap_drake.hardware_interface.hebi_system import HebiConfig
-from tercap_drake.config import ConfigError, load_typed
-from tercap_drake.perception.contact import ContactConfig, ContactSensorConfig
-from tercap_drake.perception.efsm import EfsmConfig
 from tercap_drake.locomotion.gait import GaitConfig
 from tercap_drake.mapping.gp_map import GpMapConfig
-from tercap_drake.perception.localisation import LegOdometryConfig, LocalisationConfig, TrackingCameraConfig
+from tercap_drake.perception.contact import ContactConfig, ContactSensorConfig
+from tercap_drake.perception.efsm import EfsmConfig
+from tercap_drake.perception.localisation import (
+    LegOdometryConfig,
+    LocalisationConfig,
+    TrackingCameraConfig,
+)
 from tercap_drake.perception.observer import ObserverConfig
+from tercap_drake.perception.stiffness import StiffnessExtractorConfig
 from tercap_drake.planning.planner_system import PlannerSystemConfig
 from tercap_drake.robot.sim_robot import SimConfig
-from tercap_drake.perception.stiffness import StiffnessExtractorConfig
 
 LOCALISATION_SOURCES = ("camera", "odometry", "truth")
-
-# Value ranges by dotted key (a list value: every element). NaN fails every rule; inf passes
-# "positive" and "non-negative" (e.g. max_rse: .inf switches that gate off).
-_RULES = {
-    "positive": lambda v: v > 0,
-    "non-negative": lambda v: v >= 0,
-    "in [0, 1]": lambda v: 0 <= v <= 1,
-    "in (0, 1)": lambda v: 0 < v < 1,
-    "at least 1": lambda v: v >= 1,
-}
-VALUE_RULES = {
-    "positive": [
-        "sim.time_step", "sim.contact.foot_resolution_hint", "sim.contact.foot_point_stiffness",
-        "gait.period", "gait.dt", "gait.lift_height", "gait.k_px", "gait.k_ptheta", "gait.max_step",
-        "gait.max_turn", "gait.stance_radius", "gait.body_height", "gait.position_tolerance",
-        "gait.heading_tolerance", "gait.touch_force",
-        "perception.camera.rate_hz", "perception.odometry.rate_hz", "perception.observer.rate_hz",
-        "perception.contact.rate_hz", "perception.contact_sensor.rate_hz",
-        "perception.contact_sensor.full_scale", "perception.contact_sensor.saturation_force",
-        "perception.efsm.rate_hz", "perception.extractor.t_k", "perception.extractor.rate_hz",
-        "perception.extractor.max_duration_factor", "perception.extractor.rigid_extension",
-        "perception.extractor.max_time_gap", "perception.extractor.max_force_jump",
-        "perception.extractor.max_displacement_jump", "perception.extractor.max_rse",
-        "perception.extractor.max_mse",
-        "mapping.length_scale", "mapping.nu", "mapping.noise", "mapping.rate_hz",
-        "planner.rate_hz", "planner.end_tolerance", "planner.planner.sigma0",
-        "planner.planner.coverage_spacing",
-    ],
-    "non-negative": [
-        "sim.kp", "sim.kd", "gait.double_support", "gait.shift_height", "gait.clearance",
-        "gait.start_delay", "gait.lift_wait", "gait.probe_speed", "gait.probe_depth", "gait.probe_stop",
-        "perception.camera.position_std", "perception.camera.rpy_std",
-        "perception.camera.position_drift", "perception.camera.rpy_drift",
-        "perception.contact.f_c", "perception.contact.f_on", "perception.contact.f_off",
-        "perception.contact.r_c", "perception.contact_sensor.noise_std",
-        "perception.extractor.rigid_min_force", "perception.extractor.buried_min_extension",
-        "perception.extractor.buried_max_loaded", "perception.extractor.stiff_ratio",
-        "mapping.cutoff_tol", "planner.travel_deadband", "planner.latency_s", "planner.planner.penalty_weight",
-        "planner.planner.lane_spacing", "planner.planner.body_margin",
-        "planner.planner.distance_budget", "planner.planner.obs_tol",
-    ],
-    "in [0, 1]": ["mapping.prior_mean", "planner.planner.adaptive_floor",
-                  "planner.planner.adaptive_explore", "planner.planner.adaptive_threshold"],
-    "in (0, 1)": ["perception.extractor.peak_drop", "perception.extractor.buried_fraction",
-                  "planner.planner.cell_tol"],
-    "at least 1": ["perception.efsm.max_samples", "perception.efsm.outbox_length",
-                   "perception.extractor.min_lnd_samples", "perception.extractor.min_was_samples",
-                   "perception.extractor.min_fit_samples", "perception.extractor.outbox_length",
-                   "mapping.threads"],
-}
-
 
 def _get(cfg, key: str):
     for part in key.split("."):
@@ -94,18 +47,18 @@ def _nan_keys(obj, where: str = ""):
 
 
 def check_values(cfg) -> None:
-    """Raise ConfigError naming the first key whose value is NaN or out of its range."""
+    """Raise ConfigError naming the first key whose value is NaN or out of its range (the
+    rules stand beside the fields: ``config.field(..., rule=...)``)."""
     nan = next(_nan_keys(cfg), None)
     if nan is not None:
         raise ConfigError(f"{nan}: is NaN")
-    for rule, keys in VALUE_RULES.items():
-        ok = _RULES[rule]
-        for key in keys:
-            value = _get(cfg, key)
-            for i, v in enumerate(value if isinstance(value, (list, tuple)) else [value]):
-                if not ok(v):
-                    where = f"{key}[{i}]" if isinstance(value, (list, tuple)) else key
-                    raise ConfigError(f"{where}: must be {rule}, got {v!r}")
+    for key, rule in rules_of(type(cfg)).items():
+        ok = RULES[rule]
+        value = _get(cfg, key)
+        for i, v in enumerate(value if isinstance(value, (list, tuple)) else [value]):
+            if not ok(v):
+                where = f"{key}[{i}]" if isinstance(value, (list, tuple)) else key
+                raise ConfigError(f"{where}: must be {rule}, got {v!r}")
 
 
 @dataclasses.dataclass
@@ -136,8 +89,7 @@ class RunConfig:
     hardware: HebiConfig = dataclasses.field(default_factory=HebiConfig)
 
     def validate(self) -> "RunConfig":
-        """Check names and value ranges (``ConfigError`` naming the key), then derive the
-        extractor's duration limits from the gait."""
+        """Check names and value ranges (``ConfigError`` naming the key)."""
         check_values(self)
         if self.perception.localisation not in LOCALISATION_SOURCES:
             raise ConfigError(f"perception.localisation: '{self.perception.localisation}' is not one of "
@@ -149,21 +101,16 @@ class RunConfig:
         if self.perception.contact.mode not in ("grf", "sensor"):
             raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
         self._check_sections()
-        # The extractor's duration check follows the gait's half cycle and its longest wait for
-        # a landing foot (Check 2).
-        g = self.gait
-        self.perception.extractor.half_cycle = g.period / 2 + g.double_support
-        self.perception.extractor.wait_allowance = g.probe_depth / g.probe_speed if g.probe_speed > 0 else 0.0
         return self
 
     def _check_sections(self) -> None:
         """The stages' own checks (names, cross-field rules), as ConfigErrors naming the section."""
         from tercap_drake.hardware_interface.hebi_system import validate_config
-        from tercap_drake.robot.daisy import NUM_LEGS
-        from tercap_drake.perception.efsm import Phase
         from tercap_drake.mapping.gp_map import COMBINES
+        from tercap_drake.perception.efsm import Phase
         from tercap_drake.planning.planner import PLANNERS
         from tercap_drake.planning.planner_objective import MATERN_NUS
+        from tercap_drake.robot.daisy import NUM_LEGS
         checks = [("perception.contact", self.perception.contact.validate),
                   ("planner.planner", self.planner.planner.validate)]
         for where, check in checks:
@@ -213,12 +160,29 @@ class RunConfig:
                               f"the plant must step at least as often as the loops that read it")
 
 
-def load_run_config(path=None) -> RunConfig:
+def _value_rules() -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {r: [] for r in RULES}
+    for key, rule in rules_of(RunConfig).items():
+        out[rule].append(key)
+    return out
+
+
+# Every key with a rule, by rule (read from the fields; for docs and tests).
+VALUE_RULES = _value_rules()
+
+
+def load_run_config(path=None, overrides=()) -> RunConfig:
+    """The run configuration: defaults, then the file ``path``, then ``overrides`` (pairs of
+    (dotted key, value) or (key, value, label) from ``--set`` and the command's flags), then
+    validated. Every value passes the same checks wherever it came from."""
     cfg = load_typed(RunConfig, path=path) if path else RunConfig()
+    for item in overrides:
+        key, value, label = item if len(item) == 3 else (*item, "--set")
+        set_key(cfg, key, value, label=label)
     try:
         return cfg.validate()
     except ConfigError as e:
-        raise ConfigError(f"{path}: {e}" if path else str(e)) from None
+        raise ConfigError(f"{path}: {e}" if path and not overrides else str(e)) from None
 
 
 def default_config_yaml() -> str:

@@ -19,6 +19,12 @@ def full_length() -> bool:
     return FULL
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _private_data_dir(tmp_path_factory):
+    """Tests never read or write the user's installed stiffness scale (tercap calibrate --install)."""
+    os.environ["TERCAP_DATA_DIR"] = str(tmp_path_factory.mktemp("tercap_data"))
+
+
 # hebi-py releases its groups in an atexit handler that can deadlock joining one of its own
 # threads (seen once in CI on this machine: all tests passed, then the interpreter hung in
 # hebiGroupRelease). When the hardware tests imported hebi, leave without running atexit

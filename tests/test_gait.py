@@ -232,7 +232,7 @@ def test_a_foot_over_a_hole_reaches_probe_depth_and_the_shift_goes_on():
 def _walk(scenario, path_name, tmp_path, **kw):
     sc = scn.load_scenario(scenario)
     path = paths.make_path(path_name, sc, **kw)
-    m = run_walk(sc, RunConfig(), path, path_name=path_name, out_dir=tmp_path, progress=False)
+    m = run_walk(sc, RunConfig().validate(), path, path_name=path_name, out_dir=tmp_path).metrics
     assert (tmp_path / "trajectory.csv").is_file() and (tmp_path / "top_view.png").is_file()
     written = json.loads((tmp_path / "metrics.json").read_text())
     assert written["fell"] == m["fell"] and written["distance_m"] == pytest.approx(m["distance_m"])
@@ -273,8 +273,8 @@ def test_a_failing_simulation_keeps_what_was_measured(command, tmp_path, monkeyp
     """Drake raising in a step (a solver failure) stops the run there: the command exits 1
     naming the failure, and the footfalls, trajectory, metrics (and for explore the map) up to
     then are all written."""
-    from tercap_drake.diagrams.simulation import SimulationDiagram
     from tercap_drake.cli import main
+    from tercap_drake.diagrams.pipeline import Pipeline
 
     class FailingSimulator:  # Drake's Simulator, failing once simulated time passes 2.5 s
         def __init__(self, simulator):
@@ -288,13 +288,13 @@ def test_a_failing_simulation_keeps_what_was_measured(command, tmp_path, monkeyp
         def __getattr__(self, name):
             return getattr(self._s, name)
 
-    build = SimulationDiagram.build
+    build = Pipeline.Build
 
-    def failing_build(self):
-        diagram, simulator = build(self)
+    def failing_build(self, realtime_rate=0.0):
+        diagram, simulator = build(self, realtime_rate)
         self.simulator = FailingSimulator(simulator)
         return diagram, self.simulator
-    monkeypatch.setattr(SimulationDiagram, "build", failing_build)
+    monkeypatch.setattr(Pipeline, "Build", failing_build)
     out = tmp_path / "out"
     argv = [command, "--out", str(out)] + (["--duration", "30"] if command == "explore" else [])
     assert main(argv) == 1

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from tercap_drake.diagrams.hardware import HardwareDiagram
+from tercap_drake.diagrams import pipeline as wiring
 from tercap_drake.hardware_interface.dry_run import make_imitation_group
 from tercap_drake.hardware_interface.run_log import read_run_log
 from tercap_drake.robot import scenario as scn
@@ -18,15 +18,19 @@ def test_hardware_diagram_has_the_simulation_pipeline():
     cfg = RunConfig()
     cfg.hardware.require_module_info = False
     cfg.perception.localisation = "odometry"
-    hd = HardwareDiagram(make_imitation_group(), scn.load_scenario("mattress"), cfg)
-    hd.add_gait()
-    hd.add_fixed_path(Path.from_array([[0.8, 2.3, 0.0], [1.3, 2.3, 0.0]], id=1))
-    hd.add_mapper()
+    sc = scn.load_scenario("mattress")
+    hd = wiring.Pipeline(wiring.DiagramBuilder())
+    wiring.AddRobot(hd, wiring.RobotSpec("hardware", scenario=sc, group=make_imitation_group(), hardware=cfg.hardware))
+    wiring.AddObserver(hd, cfg.perception.observer)
+    wiring.AddLocalisation(hd, cfg.perception)
+    wiring.AddPerception(hd, cfg.perception)
+    wiring.AddGait(hd, cfg.gait)
+    wiring.AddFixedPath(hd, Path.from_array([[0.8, 2.3, 0.0], [1.3, 2.3, 0.0]], id=1))
+    wiring.AddMapping(hd, cfg.mapping, scn.map_grid(sc))
     names = {s.get_name() for s in hd.builder.GetSystems()}
     assert {"robot", "observer", "leg_odometry", "contact_estimator", "efsm", "stiffness_extractor",
             "gp_mapper", "gait"} <= names
-    diagram, simulator = hd.build()
-    simulator.set_target_realtime_rate(0.0)  # as fast as possible for the test
+    diagram, simulator = hd.Build()  # (not paced on the wall clock: as fast as possible for the test)
     simulator.Initialize()
     simulator.AdvanceTo(0.2)
     # The imitation group echoes commands: measured joints follow the gait's set points.

@@ -152,17 +152,21 @@ def test_walking_leg_in_the_air_reads_near_zero_against_contact_results():
     contact estimator's 8 N on-threshold (measured: max 5.9 N, 99 % below 3.3 N) while the
     quasi-static estimate of the same ticks reaches 10.8 N (a phantom contact), and in stance the
     estimate stays as close to the truth as before."""
-    from tercap_drake.diagrams.simulation import SimulationDiagram
+    from tercap_drake.diagrams import pipeline as wiring
+    from tercap_drake.diagrams.simulation import AddSimulatedDaisy
     from tercap_drake.robot import sim_robot
     from tercap_drake.messages import Path
 
     sc = scn.load_scenario("flat_floor")
     cfg = RunConfig()
-    sim = SimulationDiagram(sc, cfg)
-    sim.add_gait(cfg.gait)
+    sim = wiring.Pipeline(wiring.DiagramBuilder())
+    AddSimulatedDaisy(sim, sc, cfg.sim)
+    wiring.AddObserver(sim, cfg.perception.observer)
+    wiring.AddLocalisation(sim, cfg.perception, source="truth")
+    wiring.AddGait(sim, cfg.gait)
     x, y = sc.start.xy
-    sim.add_fixed_path(Path.from_array(np.array([[x, y, sc.start.yaw], [x + 1.0, y, sc.start.yaw]])))
-    sim.build()
+    wiring.AddFixedPath(sim, Path.from_array(np.array([[x, y, sc.start.yaw], [x + 1.0, y, sc.start.yaw]])))
+    sim.Build()
     sim.simulator.Initialize()
     dyn, static, truth = [], [], []
     for k in range(1, int(4.0 / 0.004)):

@@ -13,14 +13,17 @@ from tercap_drake.config import ConfigError, load_typed
 from tercap_drake.perception.efsm import EndEffectorStateMachine
 from tercap_drake.messages import FootfallSequence, Phase, frozen_array, newer_than
 from tercap_drake.run_config import RunConfig
-from tercap_drake.perception.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor,
-                                    StiffnessExtractorConfig, displacement, extract, fit_stiffness,
-                                    fit_window, load_stiffness_scale, resolve_stiffness_scale,
-                                    save_stiffness_scale, scale_from_measurements)
+from tercap_drake.perception.stiffness import (THESIS_T_K, LegScaleStats, StiffnessExtractor, StiffnessExtractorConfig, displacement, extract as _extract, fit_stiffness, fit_window, load_stiffness_scale, resolve_stiffness_scale, save_stiffness_scale, scale_from_measurements, GaitTiming)
 from test_efsm import _zoh, tripod_pattern
 
 DT = 1.0 / 250.0
-CFG = StiffnessExtractorConfig(scale_file="", half_cycle=1.5)  # the thesis gait: 1.5 s half cycles
+CFG = StiffnessExtractorConfig(scale_file="")
+T15 = GaitTiming(half_cycle=1.5)  # the thesis gait: 1.5 s half cycles
+
+
+def extract(seq, config=CFG, **kw):
+    kw.setdefault("timing", T15)
+    return _extract(seq, config, **kw)
 
 
 def spring_sequence(K=2300.0, *, peak_force=70.0, n_lnd=50, n_was=250, peak_at=100, noise=2.0,
@@ -95,7 +98,7 @@ def test_check1_incomplete():
     assert extract(modified(seq, phase=np.full(300, Phase.WAS)), CFG).reject_reason == "incomplete"
     two = modified(seq, phase=[Phase.LND] * 2 + [Phase.WAS] * 298)
     assert extract(two, CFG).accepted
-    strict = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, min_lnd_samples=3)
+    strict = StiffnessExtractorConfig(scale_file="", min_lnd_samples=3)
     assert extract(two, strict).reject_reason == "incomplete"
     empty = modified(seq, t=[], z=[], fz=[], phase=[])
     m = extract(empty, CFG)
@@ -106,20 +109,21 @@ def test_check2_excessive_duration():
     seq = spring_sequence()  # 300 samples at 4 ms: 1.2 s
     assert extract(seq, CFG).accepted  # limit 1.5 x 1.5 s
     assert extract(spring_sequence(n_was=600, peak_at=300), CFG).reject_reason == "excessive_duration"
-    project_gait = StiffnessExtractorConfig(scale_file="")  # 0.75 s half cycles: limit 1.125 s
-    assert extract(seq, project_gait).reject_reason == "excessive_duration"
-    assert extract(spring_sequence(n_lnd=25, n_was=225), project_gait).accepted  # 1.0 s
+    short = GaitTiming(half_cycle=0.75)  # 0.75 s half cycles: limit 1.125 s
+    assert extract(seq, CFG, timing=short).reject_reason == "excessive_duration"
+    assert extract(spring_sequence(n_lnd=25, n_was=225), CFG, timing=short).accepted  # 1.0 s
     # A gait that may wait for a landing foot extends the limit by that wait (1.125 + 0.5 s)
-    waits = StiffnessExtractorConfig(scale_file="", wait_allowance=0.5)
-    assert extract(seq, waits).accepted
-    assert extract(spring_sequence(n_was=400, peak_at=300), waits).reject_reason == "excessive_duration"
+    waits = GaitTiming(half_cycle=0.75, wait_allowance=0.5)
+    assert extract(seq, CFG, timing=waits).accepted
+    assert extract(spring_sequence(n_was=400, peak_at=300), CFG, timing=waits).reject_reason == "excessive_duration"
 
 
-def test_the_pipeline_config_derives_check2_from_the_gait():
-    cfg = RunConfig().validate()
-    g, x = cfg.gait, cfg.perception.extractor
-    assert x.half_cycle == g.period / 2 + g.double_support
-    assert x.wait_allowance == pytest.approx(g.probe_depth / g.probe_speed)
+def test_check2_follows_the_gait_that_walks():
+    g = RunConfig().validate().gait
+    t = GaitTiming.of(g)
+    assert t.half_cycle == g.period / 2 + g.double_support
+    assert t.wait_allowance == pytest.approx(g.probe_depth / g.probe_speed)
+    assert not any(f.name in ("half_cycle", "wait_allowance") for f in dataclasses.fields(StiffnessExtractorConfig))
 
 
 def test_check4_discontinuities():
@@ -141,20 +145,20 @@ def test_check4_discontinuities():
 def test_rse_and_mse_gates():
     # White GRF noise this large also trips Check 4 (sample-to-sample jumps): loosen it here.
     assert extract(spring_sequence(noise=15.0), CFG).reject_reason == "discontinuity"
-    loose = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9)
+    loose = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9)
     assert extract(spring_sequence(noise=15.0), loose).reject_reason == "mse"  # RSE ~15, MSE ~225
     assert extract(spring_sequence(noise=60.0), loose).reject_reason == "rse"
-    looser = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9, max_mse=1e4)
+    looser = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, max_mse=1e4)
     assert extract(spring_sequence(noise=15.0), looser).accepted
 
 
 def test_bad_fits_are_rejected_with_a_reason(monkeypatch):
     seq = spring_sequence(noise=0.5)
     rising = modified(seq, z=2 * seq.R[2] - np.asarray(seq.z))  # the foot rises as the load grows
-    m = extract(rising, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9))
+    m = extract(rising, StiffnessExtractorConfig(scale_file="", max_force_jump=1e9))
     assert m.reject_reason == "negative_stiffness" and m.K < 0 and not m.accepted
     early = spring_sequence(n_lnd=3, peak_at=0)
-    jumpy = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9,
+    jumpy = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9,
                                      max_displacement_jump=1.0)
     assert extract(early, jumpy).reject_reason == "short_fit_window"
     flat = modified(seq, z=np.where(np.arange(300) < 160, seq.R[2], seq.R[2] - 0.006),
@@ -200,7 +204,7 @@ def test_scale_from_measurements():
 
 
 def test_extractor_system_handles_each_sequence_once():
-    ex = StiffnessExtractor(CFG)
+    ex = StiffnessExtractor(CFG, T15)
     assert ex.t_k == THESIS_T_K and ex.scale_source == "config"
     ctx = ex.CreateDefaultContext()
     seqs = tuple(spring_sequence(2300.0, leg=i % 6, id=i + 1, seed=i) for i in range(5))
@@ -234,7 +238,7 @@ def test_efsm_to_extractor_on_soft_and_stiff_legs():
     F[:, 2::3] = load + np.random.default_rng(1).normal(0, 1.0, (T, 6))
     b = DiagramBuilder()
     efsm = b.AddSystem(EndEffectorStateMachine())
-    ex = b.AddSystem(StiffnessExtractor(CFG))
+    ex = b.AddSystem(StiffnessExtractor(CFG, T15))
     for name, values in (("contact", C.astype(float)), ("p_MF", p), ("F_B", F)):
         b.Connect(b.AddSystem(_zoh(values, DT)).get_output_port(), efsm.GetInputPort(name))
     b.Connect(efsm.GetOutputPort("footfall_sequences"), ex.GetInputPort("footfall_sequences"))
@@ -264,7 +268,7 @@ def test_a_plate_under_the_soft_layer_is_rigid_not_a_bad_fit():
                            phase=frozen_array(np.where(k < 60, Phase.LND, Phase.WAS), int))
     m = extract(seq, CFG)
     assert m.accepted and m.rigid and m.rho == 0.0 and m.fit == "buried_rigid"
-    off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, buried_check=False))
+    off = extract(seq, StiffnessExtractorConfig(scale_file="", buried_check=False))
     assert not off.accepted and off.reject_reason in ("rse", "mse")  # what the thesis' gates do
 
 
@@ -317,12 +321,12 @@ def test_a_soft_ramp_ending_in_a_load_step_is_not_read_as_buried():
 
 
 def test_a_poor_fit_far_stiffer_than_the_reference_is_kept_as_stiff():
-    cfg = StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9)
+    cfg = StiffnessExtractorConfig(scale_file="", max_force_jump=1e9)
     seq = spring_sequence(12000.0, noise=25.0, leg=0, seed=4)  # noisy: fails the MSE gate
     m = extract(seq, cfg)
     assert m.accepted and m.fit == "stiff" and m.mse > cfg.max_mse
     assert m.rho == pytest.approx(THESIS_T_K[0] / m.K) and m.rho < 0.5
     soft = extract(spring_sequence(3000.0, noise=25.0, leg=0, seed=4), cfg)  # same noise, soft
     assert not soft.accepted and soft.reject_reason in ("rse", "mse")
-    off = extract(seq, StiffnessExtractorConfig(scale_file="", half_cycle=1.5, max_force_jump=1e9, stiff_ratio=0.0))
+    off = extract(seq, StiffnessExtractorConfig(scale_file="", max_force_jump=1e9, stiff_ratio=0.0))
     assert not off.accepted

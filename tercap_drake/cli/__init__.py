@@ -41,22 +41,38 @@ HELP = {
 }
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's default in its help (unless the help already says it, or there is none)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if "default" in text or d in (None, False, [], argparse.SUPPRESS) or action.option_strings == []:
+            return text
+        return f"{text} (default: {d})"
+
+
 def _load(name: str):
     return importlib.import_module(f"tercap_drake.cli.{COMMANDS[name]}")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    import tercap_drake
     parser = argparse.ArgumentParser(
         prog="tercap",
         description="TerCAP on Drake: find stiff objects buried in soft ground by walking on it.")
+    parser.add_argument("--version", action="version", version=f"tercap-drake {tercap_drake.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     chosen = argv[0] if argv and argv[0] in COMMANDS else None
     for name in COMMANDS:
-        p = sub.add_parser(name, help=HELP[name], description=HELP[name])
+        p = sub.add_parser(name, help=HELP[name], description=HELP[name],
+                           formatter_class=_DefaultsFormatter)
         if name == chosen:
             _load(name).add_arguments(p)
     args = parser.parse_args(argv)
+    from tercap_drake.runs import run as runs
+    runs.INVOCATION = ["tercap", *argv]
     if not args.command:
         parser.print_help()
         return 2

@@ -5,8 +5,8 @@ import math
 import pathlib
 import sys
 
-from tercap_drake.robot import scenario as scn
 from tercap_drake.config import ConfigError
+from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import load_run_config
 
 
@@ -34,12 +34,18 @@ nonneg_int = _number(int, lambda v: v >= 0, "a non-negative integer")
 def add_scenario_arg(parser, default: str) -> None:
     parser.add_argument("--scenario", default=default,
                         help=f"built-in scenario name or path to a scenario YAML (default: {default};"
-                             " `tercap scenarios` lists them)")
+                             " `tercap scenarios` lists them)")  # (its own default text)
+
+
+def add_config_args(parser) -> None:
+    parser.add_argument("--config", default=None, help="run configuration YAML (see docs/configuration.md)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="set one configuration key, after --config (repeatable), e.g. --set mapping.noise=0.1")
 
 
 def add_output_args(parser, default_out: str, meshcat: bool = True, replay: bool = True) -> None:
-    parser.add_argument("--out", default=default_out, help=f"output folder (default: {default_out})")
-    parser.add_argument("--config", default=None, help="run configuration YAML (see docs/configuration.md)")
+    parser.add_argument("--out", default=default_out, help="output folder")
+    add_config_args(parser)
     if meshcat:
         parser.add_argument("--meshcat", action="store_true",
                             help="show the run live in Meshcat (prints the URL; localhost only)")
@@ -48,10 +54,20 @@ def add_output_args(parser, default_out: str, meshcat: bool = True, replay: bool
                             help="write a standalone Meshcat HTML replay of the run")
 
 
-def setup(args):
-    """Scenario, run config and output folder from the common flags."""
+def run_config(args, flags=()):
+    """The run configuration: --config, then each --set, then the command's own ``flags``
+    (pairs of dotted key and value, named by their flag), validated once at the end."""
+    from tercap_drake.config import parse_assignment
+    overrides = [(*parse_assignment(text), "--set") for text in getattr(args, "overrides", [])]
+    overrides += [(key, value, label) for key, value, label in flags]
+    return load_run_config(getattr(args, "config", None), overrides)
+
+
+def setup(args, flags=()):
+    """Scenario, run config and output folder from the common flags; ``flags``: the command's
+    own overrides as (key, value, flag name), applied before validation."""
     scenario = scn.load_scenario(args.scenario)
-    config = load_run_config(getattr(args, "config", None))
+    config = run_config(args, flags)
     return scenario, config, make_out_dir(args.out)
 
 
@@ -67,12 +83,16 @@ def make_out_dir(path) -> pathlib.Path:
     return out
 
 
-def run_status(metrics: dict) -> int:
-    """Exit status of a simulated run: 1 if the robot fell or the simulation failed (the error
-    is printed on stderr; everything measured until then was written), else 0."""
-    if metrics.get("error"):
-        print(f"error: {metrics['error']} (everything measured until then is written above)", file=sys.stderr)
-    return 1 if metrics["fell"] or metrics.get("error") else 0
+def run_status(result) -> int:
+    """Exit status of a run (a RunResult): 1 if the robot fell or the simulation failed (the
+    error is printed on stderr; everything measured until then was written), 130 after Ctrl-C,
+    else 0."""
+    m = result.metrics
+    if m.get("error"):
+        print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
+    if m.get("interrupted"):
+        print("interrupted: everything measured until then is written above", file=sys.stderr)
+    return result.status
 
 
 def meshcat_if_asked(args):

@@ -1,7 +1,6 @@
 """``tercap explore``: the main job, closed-loop exploration with the GP map and a planner."""
 
 from tercap_drake.cli import common
-from tercap_drake.runs.records import write_json
 
 HELP = "the main job: closed-loop exploration with the GP map and the CMA-ES planner"
 PLANNERS = ("cmaes", "adaptive", "lawnmower")
@@ -9,13 +8,14 @@ PLANNERS = ("cmaes", "adaptive", "lawnmower")
 
 def add_arguments(parser) -> None:
     common.add_scenario_arg(parser, "majority_mattress")
-    parser.add_argument("--planner", choices=PLANNERS, default="adaptive",
+    parser.add_argument("--planner", choices=PLANNERS, default=None,
                         help="cmaes (thesis objective, eq. 12), adaptive (variance weighted by the "
-                             "chance of stiff ground) or lawnmower (the thesis' predetermined path)")
+                             "chance of stiff ground) or lawnmower (the thesis' predetermined path); "
+                             "default: the config's planner.kind (adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
-                        help="distance to walk [m] (default: the config's planner.planner.distance_budget, "
-                             "or 12 m)")
-    parser.add_argument("--seed", type=common.positive_int, default=None, help="planner seed (positive integer)")
+                        help="distance to walk [m] (default: the config's planner.planner.distance_budget, 12 m)")
+    parser.add_argument("--seed", type=common.positive_int, default=None,
+                        help="planner seed (positive integer; default: the config's planner.planner.seed, 1)")
     parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record a run log (robot outputs, X_MB, footfalls) for `tercap replay`")
@@ -27,25 +27,36 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from tercap_drake.config import ConfigError
     from tercap_drake.runs.exploration import run_explore
 
-    scenario, config, out = common.setup(args)
-    config.planner.kind = args.planner
-    if args.budget_m is not None:
-        config.planner.planner.distance_budget = args.budget_m
-    elif not config.planner.planner.distance_budget:
-        config.planner.planner.distance_budget = 12.0
-    if args.seed is not None:
-        config.planner.planner.seed = args.seed
+    flags = [(key, value, flag) for key, value, flag in (
+        ("planner.kind", args.planner, "--planner"), ("planner.planner.distance_budget", args.budget_m, "--budget-m"),
+        ("planner.planner.seed", args.seed, "--seed")) if value is not None]
+    scenario, config, out = common.setup(args, flags)
+    if not config.planner.planner.distance_budget:
+        raise ConfigError("planner.planner.distance_budget: an exploration needs a distance budget (> 0)")
     if args.measurement_model:
         return _run_measurement_model(args, scenario, config, out)
+    from tercap_drake.runs.exploration import explore_duration, walked_m
     meshcat = common.meshcat_if_asked(args)
-    m = run_explore(scenario, config, duration=args.duration, meshcat=meshcat, out_dir=out, log_path=args.log)
-    for k in ("_sim", "_log", "_recorder", "_map"):
-        m.pop(k)
+    sim_time = [0.0]
+    bar = common.SimProgress(config.planner.planner.distance_budget, f"explore {config.planner.kind}",
+                             unit="m walked", status=lambda: f"{sim_time[0]:.1f} sim s")
+
+    def progress(run):  # the job ends when the budget is walked: progress in metres
+        sim_time[0] = run.time
+        bar(walked_m(run))
+    try:
+        result = run_explore(scenario, config, duration=args.duration or explore_duration(config), meshcat=meshcat,
+                             out_dir=out, log_path=args.log, progress=progress)
+    finally:
+        bar.close()
+    m = result.metrics
     _report(m, out, f"with {m['planner']}: walked {m['distance_walked_m']:.1f} m in {m['sim_time_s']:.0f} s "
-                    f"simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})", "replay.html")
-    return common.run_status(m)
+                    f"simulated ({m['wall_time_s']:.0f} s wall, RTF {m['realtime_factor']:.2f})",
+                    *(f for f in ("config.yaml", "replay.html") if f in result.files))
+    return common.run_status(result)
 
 
 def _run_measurement_model(args, scenario, config, out) -> int:
@@ -54,15 +65,14 @@ def _run_measurement_model(args, scenario, config, out) -> int:
     unused = [f for f, v in (("--meshcat", args.meshcat), ("--log", args.log), ("--duration", args.duration)) if v]
     if unused:
         raise ConfigError(f"{', '.join(unused)}: not with --measurement-model (nothing is simulated)")
-    m = run_explore_measurement_model(scenario, config, out_dir=out)
+    m = run_explore_measurement_model(scenario, config, out_dir=out).metrics
     _report(m, out, f"with {m['planner']} (measurement model, no physics): walked {m['distance_walked_m']:.1f} m "
-                    f"in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned")
+                    f"in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned", "config.yaml")
     return 0
 
 
 def _report(m: dict, out, how: str, *extra_files: str) -> None:
-    """Write metrics.json and print the run's summary and files."""
-    write_json(out / "metrics.json", m)
+    """Print the run's summary and files (the run wrote them, metrics.json too)."""
     found = sum(o["found"] for o in m["objects"])
     print(f"explored {m['scenario']} {how}")
     print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"

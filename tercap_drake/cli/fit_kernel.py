@@ -13,7 +13,12 @@ from sklearn.gaussian_process.kernels import Matern, WhiteKernel
 
 from tercap_drake.cli import common
 from tercap_drake.config import ConfigError
-from tercap_drake.mapping.gp_map import THESIS_LENGTH_SCALE, THESIS_NOISE, GpMapConfig, sklearn_kernel
+from tercap_drake.mapping.gp_map import (
+    THESIS_LENGTH_SCALE,
+    THESIS_NOISE,
+    GpMapConfig,
+    sklearn_kernel,
+)
 from tercap_drake.runs.records import write_json
 
 HELP = "fit GP length scale and noise on a recorded footfalls.csv"

@@ -1,8 +1,11 @@
 """``tercap stand``: the static contact experiment (thesis 5.3.3, Tables 1-3)."""
 
 from tercap_drake.cli import common
-from tercap_drake.runs.records import write_json
-from tercap_drake.runs.static_contact import StaticContactConfig, format_table, run_static_contact
+from tercap_drake.runs.static_contact import (
+    StaticContactConfig,
+    format_table,
+    run_static_contact,
+)
 
 HELP = "static contact experiment: observer GRFs vs Drake contact forces (thesis 5.3.3)"
 
@@ -19,13 +22,13 @@ def run(args) -> int:
     meshcat = common.meshcat_if_asked(args)
     cfg = StaticContactConfig(lift_height=args.lift)
     bar = common.SimProgress(6.5, "stand")
-    metrics = run_static_contact(scenario, config.sim, cfg, meshcat=meshcat, progress=bar)
-    bar.close()
-    sim = metrics.pop("_sim")
-    if args.replay:
-        path = sim.save_replay(args.replay)
-        print(f"replay: {path}")
-    print(format_table(metrics))
-    path = write_json(out / "metrics.json", metrics)
-    print(f"\nmetrics: {path}")
-    return 0
+    try:
+        result = run_static_contact(scenario, config, cfg, meshcat=meshcat, progress=lambda run: bar(run.time),
+                                    out_dir=out, replay=args.replay)
+    finally:
+        bar.close()
+    if "replay.html" in result.files:
+        print(f"replay: {result.files['replay.html']}")
+    print(format_table(result.metrics))
+    print(f"\nmetrics: {result.files['metrics.json']}")
+    return common.run_status(result)

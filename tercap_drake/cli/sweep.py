@@ -36,7 +36,10 @@ def add_arguments(parser) -> None:
 def _job(job: tuple) -> list[dict]:
     """One (arena, planner, seed) run; returns its CSV rows (module level: picklable)."""
     arena, planner, seed, frac, checkpoints, overrides = job
-    from tercap_drake.planning.measurement_model import full_lawnmower_length, run_measurement_model
+    from tercap_drake.planning.measurement_model import (
+        full_lawnmower_length,
+        run_measurement_model,
+    )
     from tercap_drake.planning.planner import PlannerConfig
     from tercap_drake.robot.random_arena import random_scenario
     sc = random_scenario(arena)

@@ -2,8 +2,8 @@
 
 import math
 
-from tercap_drake.locomotion import paths
 from tercap_drake.cli import common
+from tercap_drake.locomotion import paths
 
 HELP = "walk a path with the tripod gait and measure the footfalls"
 
@@ -24,14 +24,19 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from tercap_drake.runs.walking import run_walk
+    from tercap_drake.runs.walking import estimate_duration, run_walk
     scenario, config, out = common.setup(args)
     path = paths.make_path(args.path, scenario, length=args.length, angle=math.radians(args.angle),
                            side=args.side, spacing=args.spacing)
     meshcat = common.meshcat_if_asked(args)
-    metrics = run_walk(scenario, config, path, path_name=args.path, duration=args.duration,
-                       meshcat=meshcat, out_dir=out, replay=args.replay, log_path=args.log)
-    # run_walk wrote out/metrics.json
+    duration = args.duration or estimate_duration(path, config.gait)
+    bar = common.SimProgress(duration, f"walk {args.path}")
+    try:
+        result = run_walk(scenario, config, path, path_name=args.path, duration=duration, meshcat=meshcat,
+                          out_dir=out, replay=args.replay, log_path=args.log, progress=lambda run: bar(run.time))
+    finally:
+        bar.close()
+    metrics = result.metrics
     keys = ("sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "mean_speed_mps",
             "final_position_error_m", "final_heading_error_rad", "max_heading_error_rad",
             "min_body_height_m", "fell", "footfalls", "accepted", "classification_accuracy",
@@ -42,4 +47,4 @@ def run(args) -> int:
     print(f"metrics: {out / 'metrics.json'}\ntrajectory: {out / 'trajectory.csv'}\n"
           f"footfalls: {out / 'footfalls.csv'}\ntop view: {out / 'top_view.png'}\n"
           f"footfall map: {out / 'footfalls.png'}")
-    return common.run_status(metrics)
+    return common.run_status(result)

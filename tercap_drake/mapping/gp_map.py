@@ -78,6 +78,7 @@ from scipy.linalg.lapack import dtrtrs
 from sklearn.gaussian_process.kernels import Kernel, Matern, WhiteKernel
 from threadpoolctl import ThreadpoolController
 
+from tercap_drake.config import field
 from tercap_drake.messages import FootholdMeasurement, StiffnessMap, frozen_array
 
 THESIS_LENGTH_SCALE = 0.16
@@ -149,17 +150,17 @@ def _solve_rank_k(L22: np.ndarray, C: np.ndarray, beta: np.ndarray):
 @dataclasses.dataclass
 class GpMapConfig:
     """GP stiffness map settings (thesis 6.2-6.3 defaults)."""
-    length_scale: float = THESIS_LENGTH_SCALE  # Matern length scale [m]
-    nu: float = 1.5                            # Matern smoothness (0.5, 1.5, 2.5, inf, ...)
-    noise: float = THESIS_NOISE                # WhiteKernel noise_level = sigma_n^2 (a variance)
-    prior_mean: float = 1.0                    # majority terrain score (1.0 = mattress)
+    length_scale: float = field(THESIS_LENGTH_SCALE, rule="positive")  # Matern length scale [m]
+    nu: float = field(1.5, rule="positive")                            # Matern smoothness (0.5, 1.5, 2.5, inf, ...)
+    noise: float = field(THESIS_NOISE, rule="positive")                # WhiteKernel noise_level = sigma_n^2 (a variance)
+    prior_mean: float = field(1.0, rule="in [0, 1]")                    # majority terrain score (1.0 = mattress)
     per_leg: bool = True                       # one GP per leg (thesis); False: one GP, all legs
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
-    rate_hz: float = 250.0                     # mapper update rate
-    threads: int = 2                           # threads for the grid update (1 = none)
+    rate_hz: float = field(250.0, rule="positive")                     # mapper update rate
+    threads: int = field(2, rule="at least 1")                           # threads for the grid update (1 = none)
     latency: float | None = None               # heap: None applies all queued each tick, else
                                                # only those with time <= now - latency
-    cutoff_tol: float = 1e-12                  # kernel cut-off (relative); 0 = dense, no cut-off
+    cutoff_tol: float = field(1e-12, rule="non-negative")                  # kernel cut-off (relative); 0 = dense, no cut-off
     std_includes_noise: bool = False           # report predictive std of an observation instead
     num_legs: int = 6
 

@@ -33,8 +33,8 @@ def lawnmower_observations(scenario, lane: float = 0.2, step: float = 0.07, nois
     apart from ``edge`` to W - ``edge``, a half cycle every ``step`` metres (0.75 s), feet at
     ``stance_radius`` around the body at the Daisy mount angles, rho = 0 on stiff truth and 1
     elsewhere, plus N(0, noise^2), clipped into [0, 1]."""
-    from tercap_drake.robot.daisy import MOUNT_ANGLES, TRIPODS
     from tercap_drake.mapping.gp_map import Observation
+    from tercap_drake.robot.daisy import MOUNT_ANGLES, TRIPODS
     from tercap_drake.robot.scenario import resolve_materials, truth_at
     rng = np.random.default_rng(seed)
     table = resolve_materials(scenario)

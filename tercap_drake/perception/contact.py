@@ -29,6 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
+from tercap_drake.config import field
 from tercap_drake.robot.daisy import NUM_LEGS
 
 _SENSOR_STREAM = 0xC0CA  # separates the sensor's random stream from other seeded sims
@@ -39,16 +40,16 @@ MODES = ("grf", "sensor")
 class ContactConfig:
     """Contact estimator (eqs. 6, 7). Forces in N; sensor thresholds in reading units."""
     mode: str = "grf"
-    rate_hz: float = 250.0
-    f_c: float = 0.0
+    rate_hz: float = field(250.0, rule="positive")
+    f_c: float = field(0.0, rule="non-negative")
     hysteresis: bool = False
-    f_on: float = 5.0
-    f_off: float = 1.0
+    f_on: float = field(5.0, rule="non-negative")
+    f_off: float = field(1.0, rule="non-negative")
     # Contact ends only after this many consecutive samples without it (1: at once). A landing
     # foot's estimate can dip for a tick as the leg decelerates on a light first contact; one
     # such dip must not end the footfall (it would start a new sequence at the next tick).
     release_samples: int = 1
-    r_c: list[float] = dataclasses.field(default_factory=lambda: [0.1] * NUM_LEGS)
+    r_c: list[float] = field(factory=lambda: [0.1] * NUM_LEGS, rule="non-negative")
 
     def validate(self) -> None:
         if self.mode not in MODES:
@@ -68,10 +69,10 @@ class ContactSensorConfig:
     """Simulated foot contact sensor: reading = full_scale (1 - exp(-|f| / saturation_force))
     + N(0, noise_std), clipped to [0, full_scale]. With the defaults the estimator's r_c = 0.1
     corresponds to about 2.1 N."""
-    full_scale: float = 1.0
-    saturation_force: float = 20.0
-    noise_std: float = 0.01
-    rate_hz: float = 250.0
+    full_scale: float = field(1.0, rule="positive")
+    saturation_force: float = field(20.0, rule="positive")
+    noise_std: float = field(0.01, rule="non-negative")
+    rate_hz: float = field(250.0, rule="positive")
     seed: int = 0
 
 

@@ -57,8 +57,15 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from tercap_drake.config import field
+from tercap_drake.messages import (
+    OUTBOX_LENGTH,
+    FootfallSequence,
+    Phase,
+    frozen_array,
+    push_outbox,
+)
 from tercap_drake.robot.daisy import NUM_LEGS, TRIPODS
-from tercap_drake.messages import OUTBOX_LENGTH, FootfallSequence, Phase, frozen_array, push_outbox
 
 LND, WAS, TKO, SWG = int(Phase.LND), int(Phase.WAS), int(Phase.TKO), int(Phase.SWG)
 
@@ -68,10 +75,10 @@ class EfsmConfig:
     """EFSM rate (thesis: 250 Hz), the phase every leg starts in, the recording cap (beyond it
     the newest sample overwrites the last one, so a sequence's duration stays true and Check 2
     rejects it) and the length of the ``footfall_sequences`` outbox."""
-    rate_hz: float = 250.0
+    rate_hz: float = field(250.0, rule="positive")
     initial_phase: str = "SWG"
-    max_samples: int = 2000
-    outbox_length: int = OUTBOX_LENGTH
+    max_samples: int = field(2000, rule="at least 1")
+    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")
 
 
 def opposite_legs(tripods=TRIPODS) -> tuple[tuple[int, ...], ...]:

@@ -29,6 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from tercap_drake.config import field
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot.daisy_kernels import foot_forces as foot_forces_kernel
 
@@ -41,7 +42,7 @@ class ObserverConfig:
     """``dynamics``: remove the legs' own inertial torques from the force estimate (needs ``v``
     at a steady rate: the update rate ``rate_hz``, the EFSM's 250 Hz)."""
     dynamics: bool = True
-    rate_hz: float = 250.0
+    rate_hz: float = field(250.0, rule="positive")
 
 
 class LegDynamics:

@@ -13,12 +13,11 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
      leaves LND after a tick or two; ``min_fit_samples`` guards the regression itself;
    * Check 2, ``excessive_duration``: LND + WAS lasted longer than ``max_duration_factor`` x
      ``half_cycle``. LND + WAS spans about half a gait cycle (touch-down to the other tripod's
-     touch-down). The thesis' half cycle is 1.5 s; the project's gait (``GaitConfig.period``
-     1.5 s for the full cycle) has 0.75 s, the default here: set ``half_cycle`` to
-     ``period / 2 + double_support`` of the gait actually run. Limit: 1.5 x 0.75 s = 1.125 s,
-     plus ``wait_allowance``: the pipeline sets it to the longest a weight shift may wait for a
-     landing foot to reach the ground (``GaitConfig.probe_depth / probe_speed``, 1 s), because
-     a stance that outlasted such a wait is still a clean measurement;
+     touch-down). Both come from the gait actually run (:class:`GaitTiming`, derived, not
+     configuration keys): ``half_cycle = period / 2 + double_support`` (1.5 s for the default
+     gait, as the thesis' half cycle), plus ``wait_allowance``, the longest a weight shift may
+     wait for a landing foot to reach the ground (``GaitConfig.probe_depth / probe_speed``, 1 s),
+     because a stance that outlasted such a wait is still a clean measurement;
    * Check 3, rigid surface: the extension ``max(dz) - min(dz)`` over the sequence is below
      ``rigid_extension`` (4 mm: a foot sinks < 2 mm into floor or planks and centimetres into a
      mattress). Such footfalls are *accepted* as rigid with rho = 0 and no regression, provided
@@ -62,18 +61,35 @@ import yaml
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import ConfigError, load_typed
+from tercap_drake.config import ConfigError, field, load_typed
+from tercap_drake.messages import (
+    OUTBOX_LENGTH,
+    FootfallSequence,
+    FootholdMeasurement,
+    Message,
+    Phase,
+    newer_than,
+    push_outbox,
+)
 from tercap_drake.robot.daisy import NUM_LEGS
-from tercap_drake.messages import (OUTBOX_LENGTH, FootfallSequence, FootholdMeasurement, Message,
-                                   Phase, newer_than, push_outbox)
 from tercap_drake.robot.scenario import MODELS_DIR
 
 THESIS_T_K = [2075.0, 2322.0, 2457.0, 2646.0, 2272.0, 2303.0]  # Table 5 means, N/m
-DEFAULT_SCALE_FILE = MODELS_DIR / "stiffness_scale.yaml"
+DEFAULT_SCALE_FILE = MODELS_DIR / "stiffness_scale.yaml"   # the package's (calibrated on the reference mattress)
+
+
+def installed_scale_file() -> pathlib.Path:
+    """Where ``tercap calibrate --install`` puts a scale that replaces the package's for this
+    user: ``$TERCAP_DATA_DIR/stiffness_scale.yaml`` (default ``$XDG_DATA_HOME/tercap``, i.e.
+    ``~/.local/share/tercap``)."""
+    import os
+    base = os.environ.get("TERCAP_DATA_DIR") or pathlib.Path(
+        os.environ.get("XDG_DATA_HOME") or pathlib.Path.home() / ".local" / "share") / "tercap"
+    return pathlib.Path(base) / "stiffness_scale.yaml"
 
 REJECT_REASONS = {
     "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
-    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x half_cycle + wait_allowance",
+    "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x the gait's half cycle + its longest wait",
     "non_finite_samples": "the sequence holds NaN or infinite heights or forces",
     "light_load": "Check 3: barely sank, but the GRF peaked below rigid_min_force, too light to call it rigid",
     "discontinuity": "Check 4: a time gap or a jump in GRF or displacement",
@@ -90,31 +106,30 @@ REJECT_REASONS = {
 class StiffnessExtractorConfig:
     """Checks, gates and scale of the stiffness extractor (SI: m, s, N, N/m).
 
-    ``scale_file``: ``"auto"`` loads models/stiffness_scale.yaml when it exists and otherwise
-    uses ``t_k``; ``""`` always uses ``t_k``; anything else is a path that must exist."""
-    t_k: list[float] = dataclasses.field(default_factory=lambda: list(THESIS_T_K))
+    ``scale_file``: ``"auto"`` loads an installed scale (``tercap calibrate --install``), else
+    the package's models/stiffness_scale.yaml, else uses ``t_k``; ``""`` always uses ``t_k``;
+    anything else is a path that must exist."""
+    t_k: list[float] = field(factory=lambda: list(THESIS_T_K), rule="positive")
     scale_file: str = "auto"
-    rate_hz: float = 50.0
-    min_lnd_samples: int = 1
-    min_was_samples: int = 1
-    min_fit_samples: int = 8
-    half_cycle: float = 0.75
-    max_duration_factor: float = 1.5
-    wait_allowance: float = 0.0     # [s] added to Check 2's limit (set from the gait's waits)
-    rigid_extension: float = 0.004
-    rigid_min_force: float = 40.0   # [N] a rigid reading needs a peak GRF at least this high
-    max_time_gap: float = 0.02
-    max_force_jump: float = 40.0
-    max_displacement_jump: float = 0.01
-    peak_drop: float = 0.1      # the loading ramp ends when the GRF falls 10% below its peak
+    rate_hz: float = field(50.0, rule="positive")
+    min_lnd_samples: int = field(1, rule="at least 1")
+    min_was_samples: int = field(1, rule="at least 1")
+    min_fit_samples: int = field(8, rule="at least 1")
+    max_duration_factor: float = field(1.5, rule="positive")
+    rigid_extension: float = field(0.004, rule="positive")
+    rigid_min_force: float = field(40.0, rule="non-negative")   # [N] a rigid reading needs a peak GRF at least this high
+    max_time_gap: float = field(0.02, rule="positive")
+    max_force_jump: float = field(40.0, rule="positive")
+    max_displacement_jump: float = field(0.01, rule="positive")
+    peak_drop: float = field(0.1, rule="in (0, 1)")      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
-    buried_fraction: float = 0.4   # "loaded": force above this fraction of the ramp's peak
-    buried_min_extension: float = 0.006  # the buried check needs a ramp that sank this far [m]
-    buried_max_loaded: float = 0.002     # ... and whose loaded part sank less than this [m]
-    stiff_ratio: float = 3.0    # a fit failing the gates is kept if K >= this x t_k (0: never)
-    max_rse: float = 35.0
-    max_mse: float = 85.0
-    outbox_length: int = OUTBOX_LENGTH
+    buried_fraction: float = field(0.4, rule="in (0, 1)")   # "loaded": force above this fraction of the ramp's peak
+    buried_min_extension: float = field(0.006, rule="non-negative")  # the buried check needs a ramp that sank this far [m]
+    buried_max_loaded: float = field(0.002, rule="non-negative")     # ... and whose loaded part sank less than this [m]
+    stiff_ratio: float = field(3.0, rule="non-negative")    # a fit failing the gates is kept if K >= this x t_k (0: never)
+    max_rse: float = field(35.0, rule="positive")
+    max_mse: float = field(85.0, rule="positive")
+    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")
 
 
 @dataclasses.dataclass
@@ -179,12 +194,16 @@ def scale_from_measurements(measurements, source: str = ""):
 
 
 def resolve_stiffness_scale(config: StiffnessExtractorConfig):
-    """The t_k the pipeline uses and where it came from: (t_k, source)."""
+    """The t_k the pipeline uses and where it came from: (t_k, source). ``scale_file: auto``
+    takes an installed scale (``tercap calibrate --install``), else the package's, else ``t_k``."""
     if config.scale_file == "":
         return [float(v) for v in config.t_k], "config"
-    path = DEFAULT_SCALE_FILE if config.scale_file == "auto" else pathlib.Path(config.scale_file)
-    if config.scale_file == "auto" and not path.is_file():
-        return [float(v) for v in config.t_k], "config"
+    if config.scale_file == "auto":
+        path = next((p for p in (installed_scale_file(), DEFAULT_SCALE_FILE) if p.is_file()), None)
+        if path is None:
+            return [float(v) for v in config.t_k], "config"
+    else:
+        path = pathlib.Path(config.scale_file)
     return [float(v) for v in load_stiffness_scale(path).t_k], str(path)
 
 
@@ -241,14 +260,27 @@ def _measurement(seq, id, *, K=math.nan, rse=math.nan, mse=math.nan, rho=math.na
                                fit=fit if fit is not None else ("linear" if reason == "" else ""))
 
 
-def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig):
+@dataclasses.dataclass(frozen=True)
+class GaitTiming:
+    """What Check 2 needs of the gait: derived from the gait run (:meth:`of`), not set."""
+    half_cycle: float = 0.75        # LND + WAS of a half cycle [s]
+    wait_allowance: float = 0.0     # longest a weight shift may wait for a landing foot [s]
+
+    @classmethod
+    def of(cls, gait) -> "GaitTiming":
+        """From a GaitConfig: swing + weight shift, and the probe's longest reach."""
+        return cls(gait.period / 2 + gait.double_support,
+                   gait.probe_depth / gait.probe_speed if gait.probe_speed > 0 else 0.0)
+
+
+def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig, timing: GaitTiming):
     """Checks 1, 2 and 4 (Check 3, rigid, is decided by the caller between 2 and 4)."""
     phase = np.asarray(seq.phase)
     if (int(np.sum(phase == Phase.LND)) < max(c.min_lnd_samples, 1)
             or int(np.sum(phase == Phase.WAS)) < max(c.min_was_samples, 1)
             or not len(seq.t) == len(seq.z) == len(seq.fz) == len(phase)):
         return "incomplete"
-    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * c.half_cycle + c.wait_allowance:
+    if float(seq.t[-1] - seq.t[0]) > c.max_duration_factor * timing.half_cycle + timing.wait_allowance:
         return "excessive_duration"
     if not (np.all(np.isfinite(dz)) and np.all(np.isfinite(seq.fz)) and np.all(np.isfinite(seq.t))):
         return "non_finite_samples"
@@ -262,14 +294,15 @@ def _discontinuous(seq, dz, c: StiffnessExtractorConfig) -> bool:
 
 
 def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
-            *, t_k=None, id: int | None = None) -> FootholdMeasurement:
-    """One footfall's measurement (module docstring). ``t_k`` defaults to ``config.t_k`` (the
-    core reads no file; see :func:`resolve_stiffness_scale`); ``id`` to the sequence's id."""
+            *, timing: GaitTiming = GaitTiming(), t_k=None, id: int | None = None) -> FootholdMeasurement:
+    """One footfall's measurement (module docstring). ``timing``: the gait's (Check 2); ``t_k``
+    defaults to ``config.t_k`` (the core reads no file; see :func:`resolve_stiffness_scale`);
+    ``id`` to the sequence's id."""
     c = config
     t_k = c.t_k if t_k is None else t_k
     id = sequence.id if id is None else id
     dz = displacement(sequence)
-    reason = _rejection_before_fit(sequence, dz, c)
+    reason = _rejection_before_fit(sequence, dz, c, timing)
     if reason:
         return _measurement(sequence, id, reason=reason)
     pressed = float(np.max(sequence.fz)) >= c.rigid_min_force
@@ -331,9 +364,10 @@ class StiffnessExtractor(LeafSystem):
     ``rate_hz`` and handles every sequence newer than the last one it saw. The stiffness scale
     is resolved once, at construction (``t_k``, ``scale_source``)."""
 
-    def __init__(self, config: StiffnessExtractorConfig = StiffnessExtractorConfig()):
+    def __init__(self, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
+                 timing: GaitTiming = GaitTiming()):
         super().__init__()
-        self.config = config
+        self.config, self.timing = config, timing
         self.t_k, self.scale_source = resolve_stiffness_scale(config)
         self._u = self.DeclareAbstractInputPort("footfall_sequences", AbstractValue.Make(()))
         self._memory = self.DeclareAbstractState(AbstractValue.Make(_ExtractorMemory()))
@@ -347,7 +381,8 @@ class StiffnessExtractor(LeafSystem):
         new = newer_than(self._u.Eval(context), mem.last_sequence_id)
         if not new:
             return
-        out = [extract(s, self.config, t_k=self.t_k, id=mem.next_id + k) for k, s in enumerate(new)]
+        out = [extract(s, self.config, timing=self.timing, t_k=self.t_k, id=mem.next_id + k)
+               for k, s in enumerate(new)]
         state.get_mutable_abstract_state(self._memory).set_value(_ExtractorMemory(
             new[-1].id, mem.next_id + len(out), push_outbox(mem.outbox, out, self.config.outbox_length)))
 

@@ -29,18 +29,23 @@ until the planner stops (distance budget or end of its path), scoring the map
 
 import dataclasses
 import math
-import pathlib
 import time
 
 import numpy as np
 
-from tercap_drake.robot import scenario as scn
 from tercap_drake.locomotion.gait import GaitConfig
 from tercap_drake.mapping.gp_map import GpMapConfig, Observation, StiffnessGpMap
 from tercap_drake.mapping.map_scoring import score_map
 from tercap_drake.messages import Path
+from tercap_drake.planning.planner import (
+    KinematicGait,
+    PlannerConfig,
+    WalkState,
+    make_planner,
+    polyline_length,
+)
 from tercap_drake.resources import notebook_data_dir
-from tercap_drake.planning.planner import KinematicGait, PlannerConfig, WalkState, make_planner, polyline_length
+from tercap_drake.robot import scenario as scn
 
 
 @dataclasses.dataclass
@@ -153,6 +158,7 @@ def fit_noise(runs=None, startup: int = 2) -> tuple[MeasurementModelConfig, dict
     likelihood of "reads stiff (rho < 0.5) with probability min(1, f / edge_full)" on the
     accepted edge footfalls (grid of 0.01)."""
     import csv
+
     from scipy import optimize, stats
     root = notebook_data_dir()
     runs = runs or [("mixed_terrain", root / "mixed_terrain_footfalls.csv"),

@@ -43,14 +43,27 @@ import math
 
 import numpy as np
 
-from tercap_drake.robot import daisy as d
+from tercap_drake.config import field
 from tercap_drake.locomotion.gait import GaitConfig
 from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.messages import StiffnessMap
+
 # The kinematic walk and the objective live in their own modules; re-exported here.
-from tercap_drake.planning.planner_objective import (ADAPTIVE_WEIGHTS, LocalTrace, cell_weights,  # noqa: F401
-                                            combine_var, map_layers_var, naive_trace)
-from tercap_drake.planning.planner_walk import Footholds, KinematicGait, WalkState, follow_fast  # noqa: F401
+from tercap_drake.planning.planner_objective import (  # noqa: F401
+    ADAPTIVE_WEIGHTS,
+    LocalTrace,
+    cell_weights,
+    combine_var,
+    map_layers_var,
+    naive_trace,
+)
+from tercap_drake.planning.planner_walk import (  # noqa: F401
+    Footholds,
+    KinematicGait,
+    WalkState,
+    follow_fast,
+)
+from tercap_drake.robot import daisy as d
 
 OBJECTIVES = ("cmaes", "adaptive")
 
@@ -65,18 +78,18 @@ class PlannerConfig:
     population: int = 10             # p: candidates per iteration
     seed: int = 1                    # pycma seed (0 would mean time-based: refused)
     nodes: int = 3                   # intermediate nodes optimised per local path
-    sigma0: float = 0.3              # initial CMA-ES step, in units of B/2
-    penalty_weight: float = 20.0     # w_p of the budget penalty
-    lane_spacing: float = 0.0        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
-    coverage_spacing: float = 0.5    # lane spacing of the thesis' predetermined lawnmower [m]
-    body_margin: float = 0.6         # nodes stay this far inside the arena (feet inside) [m]
-    distance_budget: float = 0.0     # total distance to walk [m]; 0: until P_g ends
-    adaptive_threshold: float = 0.5  # rho below this counts as stiffer than the majority
-    adaptive_floor: float = 0.05     # smallest cell weight of the adaptive objective
+    sigma0: float = field(0.3, rule="positive")              # initial CMA-ES step, in units of B/2
+    penalty_weight: float = field(20.0, rule="non-negative")     # w_p of the budget penalty
+    lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
+    coverage_spacing: float = field(0.5, rule="positive")    # lane spacing of the thesis' predetermined lawnmower [m]
+    body_margin: float = field(0.6, rule="non-negative")         # nodes stay this far inside the arena (feet inside) [m]
+    distance_budget: float = field(12.0, rule="non-negative")  # total distance to walk [m]; 0: until P_g ends
+    adaptive_threshold: float = field(0.5, rule="in [0, 1]")  # rho below this counts as stiffer than the majority
+    adaptive_floor: float = field(0.05, rule="in [0, 1]")     # smallest cell weight of the adaptive objective
     adaptive_weight: str = "level_set"  # "level_set": 2 min(P, 1 - P) | "stiff": P (cell_weights)
-    adaptive_explore: float = 0.0    # share of the distance budget over which the weights ramp in
-    cell_tol: float = 3e-2           # cells where the prior kernel is below this are skipped
-    obs_tol: float = 1e-3            # observations with kriging weight below this are skipped
+    adaptive_explore: float = field(0.0, rule="in [0, 1]")    # share of the distance budget over which the weights ramp in
+    cell_tol: float = field(3e-2, rule="in (0, 1)")           # cells where the prior kernel is below this are skipped
+    obs_tol: float = field(1e-3, rule="non-negative")            # observations with kriging weight below this are skipped
 
     def validate(self) -> "PlannerConfig":
         if self.objective not in OBJECTIVES:

@@ -347,6 +347,7 @@ def naive_trace(smap: StiffnessMap, xy, legs, gp: GpMapConfig | None = None, wei
     (optimizer=None, the map's kernel + WhiteKernel) per leg with the fantasy footholds added,
     predict the std over the grid, combine the legs like the map and sum (weighted) std^2."""
     from sklearn.gaussian_process import GaussianProcessRegressor
+
     from tercap_drake.mapping.gp_map import sklearn_kernel
     model = smap.model
     gp = gp or (model.cfg if model is not None else GpMapConfig())

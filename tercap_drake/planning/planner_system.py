@@ -36,13 +36,13 @@ context).
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from tercap_drake.config import field
 from tercap_drake.locomotion.gait import GaitConfig, planar_pose
 from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.messages import Message, Path, StiffnessMap
@@ -53,15 +53,15 @@ from tercap_drake.planning.planner_worker import CoreSpec, Replanner
 @dataclasses.dataclass
 class PlannerSystemConfig:
     """Planner stage: which planner, its settings, and the system's timing."""
-    kind: str = "cmaes"            # cmaes | adaptive | lawnmower | waypoints
+    kind: str = "adaptive"         # cmaes | adaptive | lawnmower | waypoints (adaptive: the main job's)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
-    rate_hz: float = 10.0          # update rate (distance bookkeeping, consumption check)
-    end_tolerance: float = 0.25    # [m] last node this close: plan the next path (> one step)
-    travel_deadband: float = 0.02  # [m] smallest move added to the distance walked
+    rate_hz: float = field(10.0, rule="positive")          # update rate (distance bookkeeping, consumption check)
+    end_tolerance: float = field(0.25, rule="positive")    # [m] last node this close: plan the next path (> one step)
+    travel_deadband: float = field(0.02, rule="non-negative")  # [m] smallest move added to the distance walked
     waypoints: list[list[float]] = dataclasses.field(default_factory=list)  # [x, y, yaw] in M
     # Hand-over of a replan (module docstring): simulated seconds from the request to the new
     # path (0: plan inside the update, as a planner in the loop would), and where it runs.
-    latency_s: float = 1.0
+    latency_s: float = field(1.0, rule="non-negative")
     worker: str = "process"
 
 
@@ -71,8 +71,8 @@ class _CoreHolder:
 
     def __init__(self, replanner: Replanner):
         self.replanner, self.last_path = replanner, None
-        self.pending = None        # (due time, future, submit wall time) of the request in flight
-        self.replan_s: list[float] = []   # wall time of each replan, request to result
+        self.pending = None        # (due time, future) of the request in flight
+        self.replan_s: list[float] = []   # wall seconds each replan took in its worker
 
     @property
     def core(self):
@@ -125,7 +125,7 @@ class PlannerSystem(LeafSystem):
         return h.core if h is not None else None
 
     def replan_times(self, context) -> list[float]:
-        """Wall seconds of each replan so far, from the request to the result."""
+        """Wall seconds each replan so far took in its worker."""
         h = context.get_abstract_state(self._mem).get_value().holder
         return list(h.replan_s) if h is not None else []
 
@@ -164,13 +164,13 @@ class PlannerSystem(LeafSystem):
                     last = path.nodes[-1]
                     start = (last.x, last.y, last.yaw)
                 future = holder.replanner.submit(smap, start, walked)
-                holder.pending = (context.get_time() + cfg.latency_s, future, time.perf_counter())
+                holder.pending = (context.get_time() + cfg.latency_s, future)
             if holder.pending is not None:
-                due, future, t_submit = holder.pending
+                due, future = holder.pending
                 ready = context.get_time() >= due - 1e-9 if self.clock == "sim" else future.done()
                 if ready:
-                    out = future.result()  # (the simulation waits here for a slow worker)
-                    holder.replan_s.append(time.perf_counter() - t_submit)
+                    out, seconds = future.result()  # (the simulation waits here for a slow worker)
+                    holder.replan_s.append(seconds)
                     nodes, final = out if out is not None else (np.array([[x, y, yaw]]), True)
                     path = Path.from_array(nodes, id=path.id + 1, final=bool(final))
                     holder.last_path, holder.pending = path, None

@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 
-from tercap_drake.robot import daisy as d
 from tercap_drake.locomotion.gait import Follower, GaitConfig, TripodGait, next_step
 from tercap_drake.messages import Path
+from tercap_drake.robot import daisy as d
 
 # ------------------------------------------------------------------------- kinematic gait
 

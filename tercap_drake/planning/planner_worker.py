@@ -13,8 +13,9 @@ paths wherever it runs:
   snapshot travels by pickle, ~0.5 MB). The measured choice for a 2-core machine: the replan runs
   on the other core (benchmarks/walking.py).
 
-``submit`` returns a :class:`concurrent.futures.Future` of ``(nodes, final)`` (or None when the
-core has nothing left).
+``submit`` returns a :class:`concurrent.futures.Future` of ``(out, seconds)``: the core's answer
+(``(nodes, final)``, or None when it has nothing left) and the wall seconds the replan itself took
+(not counting a wait for the worker).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import multiprocessing
+import time
 import weakref
 
 WORKERS = ("inline", "thread", "process")
@@ -63,8 +65,13 @@ def _ready() -> bool:
     return _CORE is not None
 
 
+def _timed(core, smap, start, walked):
+    t0 = time.perf_counter()
+    return core.next_path(smap, start, walked), time.perf_counter() - t0
+
+
 def _next_path_in_worker(smap, start, walked):
-    return _CORE.next_path(smap, start, walked)
+    return _timed(_CORE, smap, start, walked)
 
 
 class Replanner:
@@ -92,12 +99,12 @@ class Replanner:
         if self.worker == "inline":
             f = concurrent.futures.Future()
             try:
-                f.set_result(self.core.next_path(smap, start, walked))
+                f.set_result(_timed(self.core, smap, start, walked))
             except BaseException as e:  # noqa: BLE001 - handed to whoever takes the result
                 f.set_exception(e)
             return f
         if self.worker == "thread":
-            return self._pool.submit(self.core.next_path, smap, start, walked)
+            return self._pool.submit(_timed, self.core, smap, start, walked)
         return self._pool.submit(_next_path_in_worker, smap, start, walked)
 
     def close(self) -> None:

@@ -18,8 +18,6 @@ the implicit PD controllers, and default PD gains (overridable in the simulation
 
 from __future__ import annotations
 
-import pathlib
-
 import numpy as np
 
 from tercap_drake.resources import models_dir

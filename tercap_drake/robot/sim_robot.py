@@ -14,10 +14,10 @@ system (``hardware_interface.hebi_system``), so swapping one for the other chang
 import dataclasses
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import ProximityProperties
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
@@ -27,22 +27,22 @@ from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
-from tercap_drake.robot import daisy as d
-from tercap_drake.robot import daisy_model
-from tercap_drake.robot import scenario as scn
-from tercap_drake.robot import terrain
+from tercap_drake.config import field
 from tercap_drake.perception.contact import foot_forces_W
+from tercap_drake.robot import daisy as d
+from tercap_drake.robot import daisy_model, terrain
+from tercap_drake.robot import scenario as scn
 
 
 @dataclasses.dataclass
 class SimConfig:
     """Physics settings. Defaults are the fastest whose foot sinkage on every preset stays
     within 10% of a fine reference (benchmarks/contact_settings.py)."""
-    time_step: float = 0.004
+    time_step: float = field(0.004, rule="positive")
     discrete_contact_approximation: str = "lagged"   # lagged | sap | similar
     contact: terrain.ContactConfig = dataclasses.field(default_factory=terrain.ContactConfig)
-    kp: list[float] = dataclasses.field(default_factory=lambda: list(daisy_model.DEFAULT_KP))
-    kd: list[float] = dataclasses.field(default_factory=lambda: list(daisy_model.DEFAULT_KD))
+    kp: list[float] = field(factory=lambda: list(daisy_model.DEFAULT_KP), rule="non-negative")
+    kd: list[float] = field(factory=lambda: list(daisy_model.DEFAULT_KD), rule="non-negative")
     initial_height: float = -1.0  # chassis height at t = 0 [m]; < 0: feet just touching z = 0
 
 

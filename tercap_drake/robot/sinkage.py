@@ -14,15 +14,18 @@ import numpy as np
 from pydrake.geometry import Cylinder, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    PrismaticJoint,
+    SpatialInertia,
+    UnitInertia,
+)
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from tercap_drake.robot import daisy as d
-from tercap_drake.robot import daisy_model
+from tercap_drake.robot import daisy_model, sim_robot, terrain
 from tercap_drake.robot import scenario as scn
-from tercap_drake.robot import sim_robot
-from tercap_drake.robot import terrain
 
 TRIPOD_LOAD_N = d.ROBOT_MASS * d.GRAVITY / 3.0
 

@@ -19,6 +19,7 @@ Stage: simulated world (Drake MultibodyPlant / SceneGraph only; no pipeline logi
 import dataclasses
 
 import numpy as np
+from pydrake.common import MemoryFile
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
@@ -29,10 +30,10 @@ from pydrake.geometry import (
     ProximityProperties,
     RoleAssign,
 )
-from pydrake.common import MemoryFile
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 
+from tercap_drake.config import field
 from tercap_drake.robot import scenario as scn
 
 FOOT_FRICTION = 1.0
@@ -48,8 +49,8 @@ class ContactConfig:
     # sphere; "primitive": the model's sphere and cylinder everywhere (Drake's tessellation at
     # foot_resolution_hint, the reference).
     foot_geometry: str = "mesh"
-    foot_resolution_hint: float = 0.005   # [m] tessellation of the model's sphere feet
-    foot_point_stiffness: float = 1.0e6   # feet's own share in point contact (combined in series)
+    foot_resolution_hint: float = field(0.005, rule="positive")   # [m] tessellation of the model's sphere feet
+    foot_point_stiffness: float = field(1.0e6, rule="positive")   # feet's own share in point contact (combined in series)
     seamless: bool = True                 # one volume per material (False: one box per tile)
 
 

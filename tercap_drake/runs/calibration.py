@@ -11,11 +11,16 @@ import pathlib
 
 import numpy as np
 
-from tercap_drake.robot import daisy as d
 from tercap_drake.locomotion import paths
 from tercap_drake.messages import Path
+from tercap_drake.perception.stiffness import (
+    THESIS_T_K,
+    LegScaleStats,
+    save_stiffness_scale,
+    scale_from_measurements,
+)
+from tercap_drake.robot import daisy as d
 from tercap_drake.runs.records import write_json
-from tercap_drake.perception.stiffness import THESIS_T_K, LegScaleStats, save_stiffness_scale, scale_from_measurements
 from tercap_drake.runs.walking import run_walk
 
 # Thesis Table 5 (per leg: mean, SD, count) for the side-by-side print.
@@ -41,15 +46,14 @@ def calibration_path(scenario, spacing: float = 0.4, margin: float = 0.7):
 
 
 def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=None, replay=None,
-              progress: bool = True) -> dict:
+              progress=None) -> dict:
     """Walk until ``footfalls`` footfalls were measured after the warm-up; Table 5 statistics."""
     path = calibration_path(scenario)
-    m = run_walk(scenario, config, path, path_name="calibration lawnmower", meshcat=meshcat,
-                 out_dir=out_dir, replay=replay, progress=progress, stop_after_footfalls=footfalls)
-    log = m.pop("_log")
-    m.pop("_sim"), m.pop("_recorder")
+    walk = run_walk(scenario, config, path, path_name="calibration lawnmower", meshcat=meshcat,
+                    out_dir=out_dir, replay=replay, progress=progress, stop_after_footfalls=footfalls)
+    m = walk.metrics
     warmup = m["warmup_s"]
-    used = [x for x in log.measurements if x.time > warmup][:footfalls]
+    used = [x for x in walk.measurements if x.time > warmup][:footfalls]
     deformable = [x for x in used if x.accepted and not x.rigid]
     try:
         t_k, stats = scale_from_measurements(deformable, source=f"tercap calibrate on {scenario.name}")
@@ -82,6 +86,7 @@ def calibrate(scenario, config, footfalls: int = 225, *, out_dir=None, meshcat=N
         "fell": m["fell"],
         "error": error,
         "thesis": THESIS_TABLE5,
+        "provenance": m["provenance"],
         "_stats": stats,
         "_measurements": used,
     }

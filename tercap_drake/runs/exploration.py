@@ -1,18 +1,14 @@
-"""Closed-loop exploration (thesis chapter 7, Hypothesis 5): the whole pipeline with physics.
+"""Closed-loop exploration (thesis chapter 7, Hypothesis 5; ``tercap explore``): the whole
+pipeline with physics, and the same loop without it.
 
-Stage: experiment (wiring from ``diagrams.simulation``, scoring from ``map_scoring``; this module
-runs the loop and writes the run's files). Plant -> observer -> contact estimation -> EFSM ->
-stiffness extractor -> GP mapper -> planner -> gait controller -> plant, until the planner has
-spent its distance budget or finished its global path.
-
-Files in the output folder, written as the run goes where they can be: ``footfalls.csv``
-(per footfall), ``trajectory.csv`` (base pose); at the end (also after Ctrl-C or a fall):
-``map.npz``, ``map.png``, ``footfalls.png``, ``replay.html`` and ``metrics.json``.
+Stage: runs (a recipe on :class:`tercap_drake.runs.run.Run`; scoring from ``map_scoring``).
+Plant -> observer -> contact estimation -> EFSM -> stiffness extractor -> GP mapper -> planner ->
+gait controller -> plant, until the planner has spent its distance budget or finished its
+global path. The run writes the standard outputs (``Run``), ``replay.html`` by default.
 :func:`run_explore_measurement_model` is the same loop without physics (``--measurement-model``).
 """
 
 import pathlib
-import time
 import types
 
 import numpy as np
@@ -20,9 +16,8 @@ import numpy as np
 from tercap_drake.mapping import map_scoring
 from tercap_drake.robot import scenario as scn
 from tercap_drake.runs.footfall_log import FootfallLog
-from tercap_drake.runs.meshcat_markers import FootfallMarkers
 from tercap_drake.runs.plots import footfall_map
-from tercap_drake.runs.walking import TrajectoryRecorder, open_run_log, run_until, write_map_outputs
+from tercap_drake.runs.walking import write_map_outputs
 
 
 def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> dict:
@@ -34,121 +29,72 @@ def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> d
                               "mask_cells")}
 
 
-def run_explore(scenario, config, *, duration: float | None = None, meshcat=None, out_dir=None,
-                replay: str | pathlib.Path | None = "replay.html", progress: bool = True,
-                log_path=None) -> dict:
-    """Explore ``scenario`` with ``config.planner``; returns the metrics (issue 6 keys + extras)."""
-    from tercap_drake.diagrams.simulation import SimulationDiagram, make_meshcat
-    from tercap_drake.runs.progress import SimProgress
-
-    out = pathlib.Path(out_dir) if out_dir else None
-    if out:
-        out.mkdir(parents=True, exist_ok=True)
-    if meshcat is None and replay:
-        meshcat = make_meshcat()  # a recording needs a scene, even without a viewer
-    sim = SimulationDiagram(scenario, config, meshcat=meshcat, perception=True)
-    sim.add_gait()
-    sim.add_mapper()
-    sim.add_planner()
-    writer = open_run_log(log_path, config, scenario) if log_path else None
-    if writer is not None:
-        sim.add_run_logger(writer, config.perception.efsm.rate_hz)
-    sim.build()
-    sim.simulator.Initialize()
-    sim.start_recording()
-    budget = config.planner.planner.distance_budget
+def explore_duration(config) -> float:
+    """A cap on simulated time for an exploration: the budget at full steps, with turns,
+    replans and a slow terrain (the run ends when the budget is walked)."""
     gait = config.gait
-    if duration is None:
-        # Walking speed ~ max_step per half cycle; allow turns, replans and a slow terrain.
-        half = gait.half_cycle_ticks * gait.dt
-        duration = (gait.start_delay + 3.0 * (budget or 30.0) / gait.max_step * half + 20.0)
-    recorder = TrajectoryRecorder(sim, out / "trajectory.csv" if out else None)
-    log = FootfallLog(sim, out / "footfalls.csv" if out else None)
-    if meshcat is not None:
-        markers = FootfallMarkers(meshcat, sim.visualizer)
-        log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
+    half = gait.half_cycle_ticks * gait.dt
+    return gait.start_delay + 3.0 * (config.planner.planner.distance_budget or 30.0) / gait.max_step * half + 20.0
 
-    def finished() -> bool:
-        status = sim.eval(sim.planner, "planner_status")
-        progress_ = sim.eval(sim.gait, "path_progress")
-        return status[2] > 0.5 and progress_[2] > 0.5
 
-    def walked_m() -> float:
-        return float(sim.eval(sim.planner, "planner_status")[0])
+def run_explore(scenario, config, *, duration: float | None = None, meshcat=None, out_dir=None,
+                replay: str | pathlib.Path | None = "replay.html", progress=None, log_path=None):
+    """Explore ``scenario`` with ``config.planner`` until the planner has spent its distance
+    budget (or ``duration`` of simulated time); returns the RunResult (metrics: the planner's
+    figures, the map's score against the ground truth, the footfall summary)."""
+    from tercap_drake.runs.run import Run, RunSpec
 
-    def sim_time() -> str:
-        return f"{sim.simulator.get_context().get_time():.1f} sim s"
+    def finished(run) -> bool:  # the final path handed over, and the gait done with that path
+        status = run.eval(run.pipe.planner, "planner_status")
+        progress_ = run.eval(run.pipe.gait, "path_progress")
+        return status[2] > 0.5 and progress_[0] == status[1] and progress_[2] > 0.5
 
-    bar = tick = None
-    if progress and budget:  # the job ends when the budget is walked: progress in metres
-        bar = SimProgress(budget, f"explore {config.planner.kind}", status=sim_time, unit="m walked")
-
-        def tick(t, total):
-            bar(walked_m())
-    elif progress:  # no budget (until the base path ends): simulated time against the cap
-        bar = tick = SimProgress(duration, f"explore {config.planner.kind}",
-                                 status=lambda: f"walked {walked_m():.1f} m")
-    wall0 = time.time()
-    interrupted = False
-    timing = {"fell": False, "sim_time_s": 0.0}
-    try:
-        timing = run_until(sim, duration, recorder=recorder, progress=tick, stop_when_done=False,
-                           on_sample=lambda s: log.poll(), stop=finished)
-    except KeyboardInterrupt:
-        interrupted = True  # keep going: everything measured so far is written below
-        timing["sim_time_s"] = sim.simulator.get_context().get_time()
-    finally:
-        recorder.close()
-        log.close()
-        if writer is not None:
-            writer.close()
-        if bar:
-            bar.close()
-    wall = time.time() - wall0
-    smap = sim.eval(sim.mapper, "stiffness_map")
-    status = sim.eval(sim.planner, "planner_status")
+    spec = RunSpec("explore", config, scenario, planner=True, duration=duration or explore_duration(config),
+                   stop_when_done=False, stop=finished, out_dir=out_dir, meshcat=meshcat, replay=replay,
+                   log_path=log_path)
+    run = Run(spec)
+    run.advance(progress)
+    smap = run.stiffness_map()
+    status = run.eval(run.pipe.planner, "planner_status")
+    pc = config.planner
     metrics = {
-        "scenario": scenario.name,
-        "planner": config.planner.kind,
-        "seed": config.planner.planner.seed,
-        "distance_walked_m": float(status[0]),
-        "distance_budget_m": budget,
-        "sim_time_s": float(timing["sim_time_s"]),
-        "wall_time_s": wall,
-        "realtime_factor": float(timing["sim_time_s"]) / max(wall, 1e-9),
-        "paths_planned": int(status[1]),
-        "planner_finished": bool(status[2] > 0.5),
-        "fell": bool(timing.get("fell", False)),
-        "interrupted": interrupted,
-        "error": timing.get("error"),
+        "scenario": scenario.name, "planner": pc.kind, "seed": pc.planner.seed,
+        "distance_walked_m": float(status[0]), "distance_budget_m": pc.planner.distance_budget,
+        "paths_planned": int(status[1]), "planner_finished": bool(status[2] > 0.5),
+        "replan_s_max": max(run.pipe.planner.replan_times(run.pipe.planner.GetMyContextFromRoot(
+            run.simulator.get_context())), default=0.0),
         "map_observations": int(smap.n_obs),
     }
-    metrics.update({k: v for k, v in log.summary(after=gait.start_delay).items()})
-    metrics.update(score_run(smap, scenario, log))
-    metrics.update(recorder.localisation_error())
-    if out:
-        walked = recorder.array()[:, 1:3]
-        write_map_outputs(out, smap, scenario, log, walked,
-                          title=f"tercap explore --planner {config.planner.kind} on {scenario.name}: "
-                                f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
-        footfall_map(out / "footfalls.png", scenario, log.rows, walked,
-                     title=f"Footfalls on {scenario.name} ({config.planner.kind})")
-        if replay:
-            sim.save_replay(out / replay if not pathlib.Path(replay).is_absolute() else replay)
-    metrics["_sim"], metrics["_log"], metrics["_recorder"], metrics["_map"] = sim, log, recorder, smap
-    return metrics
+    metrics.update(run.base_metrics())
+    metrics.update(score_run(smap, scenario, run.footfall_log))
+    title = f"tercap explore --planner {pc.kind} on {scenario.name}"
+    return run.finish(metrics, map_title=f"{title}: recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}",
+                      footfalls_title=f"Footfalls on {scenario.name} ({pc.kind})")
 
 
-def run_explore_measurement_model(scenario, config, *, out_dir=None) -> dict:
+def walked_m(run) -> float:
+    """Distance walked so far, as the planner counts it (for progress bars)."""
+    return float(run.eval(run.pipe.planner, "planner_status")[0])
+
+
+def run_explore_measurement_model(scenario, config, *, out_dir=None):
     """``tercap explore --measurement-model`` (issue 6, fast measurement mode): the same planner
     and GP map without the physics. Footholds come from the gait's geometry along each planned
     path, and rho is drawn from the scenario's ground truth with the noise fitted to the physics
-    runs (``measurement_model``). Returns the metrics of :func:`run_explore` (``sim_time_s`` is the
-    kinematic walk's clock) plus ``mode`` and the map's ``checkpoints``. Writes footfalls.csv,
-    map.npz, map.png, footfalls.png and leaves out replay.html and trajectory.csv, since nothing
-    is simulated."""
+    runs (``measurement_model``). Returns a RunResult with the metrics of :func:`run_explore`
+    (``sim_time_s`` is the kinematic walk's clock) plus ``mode`` and the map's ``checkpoints``.
+    Writes footfalls.csv, map.npz, map.png, footfalls.png, config.yaml and metrics.json and leaves
+    out replay.html and trajectory.csv, since nothing is simulated."""
+    import datetime
+
     from tercap_drake.planning.measurement_model import run_measurement_model
-    from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder
+    from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder, write_json
+    from tercap_drake.runs.run import RunResult, RunSpec, provenance, write_config_yaml
+
+    started = datetime.datetime.now(datetime.timezone.utc)
+    out = pathlib.Path(out_dir) if out_dir else None
+    if out:
+        out.mkdir(parents=True, exist_ok=True)
 
     pc = config.planner
     budget = pc.planner.distance_budget
@@ -167,9 +113,10 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None) -> dict:
     }
     metrics.update(score_run(smap, scenario, log))
     metrics["checkpoints"] = r["rows"]
-    if out_dir:
-        out = pathlib.Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+    metrics["provenance"] = provenance(RunSpec("explore", config, scenario), started)
+    files = {}
+    if out:
+        files["config.yaml"] = write_config_yaml(out / "config.yaml", config)
         with CsvRecorder(out / "footfalls.csv", FOOTFALL_COLUMNS) as csv:
             for f in rows:
                 csv.write(f)
@@ -179,4 +126,9 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None) -> dict:
                                 f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
         footfall_map(out / "footfalls.png", scenario, rows, walked,
                      title=f"Footfalls on {scenario.name} ({pc.kind}, measurement model)")
-    return metrics
+        files.update({name: out / name for name in ("footfalls.csv", "map.npz", "map.png", "footfalls.png")})
+        files["metrics.json"] = write_json(out / "metrics.json", metrics)
+    return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows, measurements=[], sequences=[],
+                     trajectory=np.column_stack([np.zeros(len(r["poses"])), r["poses"][:, :2],
+                                                 np.zeros((len(r["poses"]), 3)), r["poses"][:, 2]]),
+                     stiffness_map=smap)

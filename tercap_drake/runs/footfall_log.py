@@ -9,10 +9,10 @@ import dataclasses
 
 import numpy as np
 
+from tercap_drake.messages import FootholdMeasurement, Phase, newer_than
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot import scenario as scn
 from tercap_drake.robot import sim_robot
-from tercap_drake.messages import FootholdMeasurement, Phase, newer_than
 from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder
 
 TRUE_CONTACT_N = 1.0  # a foot carrying more than this (Drake's contact force) is on the ground

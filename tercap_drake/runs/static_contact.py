@@ -7,11 +7,10 @@ of every leg is averaged from the observer (joint torques, eq. 2) and from Drake
 """
 
 import dataclasses
-import time
 
 import numpy as np
-from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot import sim_robot
@@ -74,59 +73,48 @@ def posture_trajectory(cfg: StaticContactConfig):
     return np.array(T), np.array(K).T, windows
 
 
-def run_static_contact(scenario, sim_config: sim_robot.SimConfig, cfg: StaticContactConfig | None = None,
-                       meshcat=None, progress=None) -> dict:
-    from tercap_drake.diagrams.simulation import SimulationDiagram  # wiring lives in diagrams/
+def run_static_contact(scenario, config, cfg: StaticContactConfig | None = None, *, meshcat=None,
+                       progress=None, out_dir=None, replay=None):
+    """Stand, lift tripod 0, lift tripod 1 (a posture sequence instead of the gait), and average
+    each leg's vertical GRF in every case from the observer and from Drake's contact results.
+    ``config`` is a RunConfig; returns the RunResult (metrics: the cases and sums)."""
+    from tercap_drake.runs.run import Run, RunSpec
     cfg = cfg or StaticContactConfig()
     T, K, windows = posture_trajectory(cfg)
-    traj = PiecewisePolynomial.FirstOrderHold(T, K)
-    sim = SimulationDiagram(scenario, sim_config, meshcat=meshcat)
-    src = sim.builder.AddNamedSystem("posture", TrajectorySource(traj, output_derivative_order=1))
-    sim.connect_desired_state(src.get_output_port())
-    diagram, simulator = sim.build()
-    simulator.Initialize()
-    sim.start_recording()
-    wall0 = time.time()
+    source = TrajectorySource(PiecewisePolynomial.FirstOrderHold(T, K), output_derivative_order=1)
+    spec = RunSpec("stand", config, scenario, commands=source, perception=False, mapping=False,
+                   duration=float(windows[-1][3]), sample_period=cfg.sample_period, out_dir=out_dir,
+                   meshcat=meshcat, replay=replay)
+    run = Run(spec)
+    obs = {name: [] for name, *_ in windows}
+    con = {name: [] for name, *_ in windows}
+
+    def on_sample(run, sample):
+        t = sample.t
+        for name, raised, t0, t1 in windows:
+            if t0 - 1e-9 <= t <= t1 + 1e-9:
+                pipe = run.pipe
+                X_WB = pipe.eval(pipe.robot, "X_WB")
+                F_B = pipe.eval(pipe.observer, "F_B").reshape(d.NUM_LEGS, 3)
+                F_W = sim_robot.foot_contact_forces_W(pipe.eval(pipe.robot, "contact_results"), pipe.handles)
+                obs[name].append(F_B[:, 2])
+                con[name].append((F_W @ X_WB.rotation().matrix())[:, 2])
+
+    run.advance(progress, on_sample)
+    weight = d.ROBOT_MASS * d.GRAVITY
     cases = []
     for name, raised, t0, t1 in windows:
-        simulator.AdvanceTo(t0)
-        obs_z, con_z = [], []
-        for ts in np.arange(t0, t1 + 1e-9, cfg.sample_period):
-            simulator.AdvanceTo(ts)
-            X_WB = sim.eval(sim.robot, "X_WB")
-            F_B = sim.eval(sim.observer, "F_B").reshape(d.NUM_LEGS, 3)
-            F_W = sim_robot.foot_contact_forces_W(sim.eval(sim.robot, "contact_results"), sim.handles)
-            obs_z.append(F_B[:, 2])
-            con_z.append((F_W @ X_WB.rotation().matrix())[:, 2])
-            if progress:
-                progress(ts, windows[-1][3])
-        stance = [leg for leg in range(d.NUM_LEGS) if leg not in raised]
-        cases.append({
-            "name": name,
-            "stance_legs": stance,
-            "grf_observer_z": np.mean(obs_z, axis=0).tolist(),
-            "grf_contact_z": np.mean(con_z, axis=0).tolist(),
-        })
-    wall = time.time() - wall0
-    weight = d.ROBOT_MASS * d.GRAVITY
-    for c in cases:
-        o, k = np.array(c["grf_observer_z"]), np.array(c["grf_contact_z"])
-        st = c["stance_legs"]
-        c["sum_observer_z"] = float(o[st].sum())
-        c["sum_contact_z"] = float(k.sum())
-        c["sum_error_pct"] = float(100 * (o[st].sum() - weight) / weight)
-        c["max_leg_error_n"] = float(np.max(np.abs(o - k)))
-        c["thesis_grf_z"] = THESIS_TABLES[c["name"]]
-    return {
-        "scenario": scenario.name,
-        "weight_n": weight,
-        "cases": cases,
-        "sim_time_s": float(windows[-1][3]),
-        "wall_time_s": wall,
-        "time_step_s": sim_config.time_step,
-        "contact_model": sim_config.contact.model,
-        "_sim": sim,
-    }
+        o, k = np.mean(obs[name], axis=0), np.mean(con[name], axis=0)
+        st = [leg for leg in range(d.NUM_LEGS) if leg not in raised]
+        cases.append({"name": name, "stance_legs": st, "grf_observer_z": o.tolist(), "grf_contact_z": k.tolist(),
+                      "sum_observer_z": float(o[st].sum()), "sum_contact_z": float(k.sum()),
+                      "sum_error_pct": float(100 * (o[st].sum() - weight) / weight),
+                      "max_leg_error_n": float(np.max(np.abs(o - k))), "thesis_grf_z": THESIS_TABLES[name]})
+    base = run.base_metrics()
+    metrics = {"scenario": scenario.name, "weight_n": weight, "cases": cases,
+               **{k: base[k] for k in ("sim_time_s", "wall_time_s", "realtime_factor", "fell", "interrupted",
+                                       "error", "time_step_s", "contact_model", "foot_geometry")}}
+    return run.finish(metrics)
 
 
 def format_table(metrics: dict) -> str:

@@ -1,20 +1,20 @@
-"""Walking runs: advance a simulation while recording the base trajectory and judging the walk.
+"""Walking runs (``tercap walk``): the base trajectory recorder every run uses, and the walk's
+judgement (distance, speed, end error, heading, body height).
 
-Stage: experiment support (reads the diagram's ports between simulator steps; no pipeline
-logic). Used by ``tercap walk`` and, for the base trajectory, by ``tercap explore``.
+Stage: runs (reads the diagram's ports between simulator steps; no pipeline logic). The run
+itself is :class:`tercap_drake.runs.run.Run`; :func:`run_walk` is its walking recipe.
 """
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 from pydrake.math import RollPitchYaw
 
+from tercap_drake.locomotion.gait import limit_angle, planar_pose
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot import sim_robot
-from tercap_drake.locomotion.gait import limit_angle, planar_pose
-from tercap_drake.runs.records import CsvRecorder, write_json
+from tercap_drake.runs.records import CsvRecorder
 
 TRAJECTORY_COLUMNS = (["time", "x", "y", "z", "roll", "pitch", "yaw"]
                       + [f"phase_{i}" for i in range(d.NUM_LEGS)] + ["target_node"])
@@ -44,18 +44,22 @@ class TrajectoryRecorder:
     def sample(self) -> Sample:
         sim = self.sim
         t = sim.simulator.get_context().get_time()
-        X = sim.eval(sim.robot, "X_WB")
+        estimate = sim.eval_port(sim.X_MB_port)
+        truth = sim.handles is not None   # simulation: the plant's pose; otherwise the estimate
+        X = sim.eval(sim.robot, "X_WB") if truth else estimate
         rpy = RollPitchYaw(X.rotation())
         p = X.translation()
-        phase = sim.eval(sim.gait, "gait_phase")
-        prog = sim.eval(sim.gait, "path_progress")
-        contact = sim_robot.chassis_in_contact(sim.eval(sim.robot, "contact_results"), sim.handles)
+        if sim.gait is not None:
+            phase = sim.eval(sim.gait, "gait_phase").copy()
+            prog = sim.eval(sim.gait, "path_progress")
+            target, done = int(prog[1]), bool(prog[2] > 0.5)
+        else:
+            phase, target, done = np.zeros(d.NUM_LEGS), 0, False
+        contact = truth and sim_robot.chassis_in_contact(sim.eval(sim.robot, "contact_results"), sim.handles)
         s = Sample(t, (p[0], p[1], p[2], rpy.roll_angle(), rpy.pitch_angle(), rpy.yaw_angle()),
-                   phase.copy(), int(prog[1]), bool(prog[2] > 0.5), contact)
+                   phase, target, done, contact)
         self.samples.append(s)
-        port = sim.X_MB_port
-        self.estimates.append(planar_pose(port.Eval(port.get_system().GetMyContextFromRoot(
-            sim.simulator.get_context()))))
+        self.estimates.append(planar_pose(estimate))
         if getattr(sim, "odometry_monitor", None) is not None:
             self.odometry.append(planar_pose(sim.eval(sim.odometry_monitor, "X_MB")))
         if self._csv:
@@ -90,48 +94,6 @@ class TrajectoryRecorder:
 
     def array(self) -> np.ndarray:
         return np.array([[s.t, *s.pose] for s in self.samples])
-
-
-def run_until(sim, duration: float, *, recorder: TrajectoryRecorder, sample_period: float = 0.02,
-              progress=None, stop_when_done: bool = True, on_sample=None, stop=None) -> dict:
-    """Advance to ``duration`` (or until the path is done and the robot stood still for one half
-    cycle, or it fell, or ``stop()`` returns True). Returns timing info; if the simulation fails
-    (Drake raises in a step, or the base pose turns non-finite) it stops there with ``error``
-    set, so the caller still writes everything measured up to then."""
-    simulator = sim.simulator
-    t = simulator.get_context().get_time()
-    wall0 = time.time()
-    done_since = None
-    fell, error = False, None
-    half = half_cycle_time(sim.gait.config)
-    while t < duration - 1e-9:
-        t = min(duration, t + sample_period)
-        try:
-            simulator.AdvanceTo(t)
-        except RuntimeError as e:  # a solver or geometry failure inside Drake
-            t = simulator.get_context().get_time()
-            error = f"the simulation failed at t = {t:.3f} s: {e}"
-            break
-        s = recorder.sample()
-        if not all(math.isfinite(v) for v in s.pose):
-            error = f"the simulated base pose became non-finite at t = {t:.3f} s"
-            break
-        if on_sample:
-            on_sample(s)
-        if progress:
-            progress(t, duration)
-        if recorder.fell(s):
-            fell = True
-            break
-        if stop is not None and stop():
-            break
-        if stop_when_done and s.done:
-            done_since = t if done_since is None else done_since
-            if t - done_since >= half:
-                break
-        else:
-            done_since = None
-    return {"wall_time_s": time.time() - wall0, "fell": fell, "sim_time_s": t, "error": error}
 
 
 def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict:
@@ -170,17 +132,10 @@ def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict
     }
 
 
-def open_run_log(path, config, scenario):
-    """A run log (hardware_interface.run_log) of a simulated run, with the run config."""
-    from tercap_drake.hardware_interface.run_log import RunLogWriter
-    return RunLogWriter(path, source="sim", rate_hz=config.perception.efsm.rate_hz,
-                        scenario=scenario.name, config=dataclasses.asdict(config))
-
-
 def write_map_outputs(out_dir, smap, scenario, log, walked, title: str) -> None:
     """map.npz and map.png (ground truth | mean | std with the footfalls and the walked path)."""
-    from tercap_drake.robot import scenario as scn
     from tercap_drake.mapping.map_io import plot_map_png, write_map_npz
+    from tercap_drake.robot import scenario as scn
     write_map_npz(out_dir / "map.npz", smap)
     ff = ({k: np.array([r[k] for r in log.rows], float) for k in ("x", "y", "rho", "accepted")}
           if log.rows else None)
@@ -210,85 +165,36 @@ def estimate_duration(path, gait_config) -> float:
 
 
 def run_walk(scenario, config, path, *, path_name: str = "", duration: float | None = None,
-             meshcat=None, out_dir=None, replay=None, progress: bool = True,
-             perception: bool = True, stop_after_footfalls: int | None = None,
-             log_path=None) -> dict:
-    """Build the walking diagram (robot, perception, gait), walk ``path``, write
-    trajectory.csv, footfalls.csv, top_view.png and footfalls.png in ``out_dir`` and return the
-    metrics (the issue's keys plus extras). With perception the GP mapper runs too and map.npz /
-    map.png are written. With ``stop_after_footfalls`` the walk ends once that many footfalls were
-    measured after the warm-up (the first gait cycle). ``log_path``: a run log for `tercap replay`."""
-    import pathlib
+             meshcat=None, out_dir=None, replay=None, progress=None, perception: bool = True,
+             stop_after_footfalls: int | None = None, log_path=None):
+    """Walk ``path`` on ``scenario`` (robot, perception, GP map, gait) and judge the walk: a
+    :class:`~tercap_drake.runs.run.RunResult` whose metrics are the walk's judgement, the
+    footfall summary and the run's timing. With ``stop_after_footfalls`` the walk ends once that
+    many footfalls were measured after the warm-up (the first gait cycle). ``progress(run)`` is
+    called at every sample; ``log_path``: a run log for `tercap replay`."""
+    from tercap_drake.runs.plots import walk_top_view
+    from tercap_drake.runs.run import Run, RunSpec
 
-    from tercap_drake.diagrams.simulation import SimulationDiagram
-    from tercap_drake.runs.progress import SimProgress
-    from tercap_drake.runs.footfall_log import FootfallLog
-    from tercap_drake.runs.meshcat_markers import FootfallMarkers
-    from tercap_drake.runs.plots import footfall_map, walk_top_view
-
-    out_dir = pathlib.Path(out_dir) if out_dir else None
-    sim = SimulationDiagram(scenario, config, meshcat=meshcat, perception=perception)
-    sim.add_gait(config.gait)
-    sim.add_fixed_path(path)
-    if perception:
-        sim.add_mapper()
-        sim.add_odometry_monitor(config.perception, [*scenario.start.xy, d.NOMINAL_BODY_HEIGHT],
-                                 scenario.start.yaw)
-    writer = open_run_log(log_path, config, scenario) if log_path else None
-    if writer is not None:
-        sim.add_run_logger(writer, config.perception.efsm.rate_hz)
-    sim.build()
-    sim.simulator.Initialize()
-    sim.start_recording()
-    duration = duration or estimate_duration(path, config.gait)
-    recorder = TrajectoryRecorder(sim, out_dir / "trajectory.csv" if out_dir else None)
-    log = FootfallLog(sim, out_dir / "footfalls.csv" if out_dir and perception else None) if perception else None
-    if log is not None and meshcat is not None:
-        markers = FootfallMarkers(meshcat, sim.visualizer)
-        log.on_measurement.append(lambda m: markers.add(m, sim.simulator.get_context().get_time()))
-    bar = SimProgress(duration, f"walk {path_name}") if progress else None
     warmup = warmup_time(config.gait)
-    def enough_footfalls():
-        return sum(r["time"] > warmup for r in log.rows) >= stop_after_footfalls
-    stop = enough_footfalls if stop_after_footfalls and log is not None else None
-    try:
-        timing = run_until(sim, duration, recorder=recorder, progress=bar,
-                           on_sample=(lambda s: log.poll()) if log else None, stop=stop)
-    finally:
-        recorder.close()
-        if log:
-            log.close()
-        if writer is not None:
-            writer.close()
-        if bar:
-            bar.close()
-    metrics = {"path": path_name, "scenario": scenario.name, "sim_time_s": timing["sim_time_s"],
-               "wall_time_s": timing["wall_time_s"],
-               "realtime_factor": timing["sim_time_s"] / max(timing["wall_time_s"], 1e-9)}
-    metrics.update(walk_metrics(recorder, path, config.gait.start_delay))
-    metrics["fell"] = timing["fell"]
-    metrics["error"] = timing.get("error")
-    metrics.update(recorder.localisation_error())
-    if log is not None:
-        metrics.update(log.summary(after=config.gait.start_delay))
+
+    def enough_footfalls(run) -> bool:
+        return sum(r["time"] > warmup for r in run.footfall_log.rows) >= stop_after_footfalls
+
+    spec = RunSpec("walk", config, scenario, path=path, perception=perception, mapping=perception,
+                   odometry_monitor=perception, duration=duration or estimate_duration(path, config.gait),
+                   stop=enough_footfalls if stop_after_footfalls and perception else None,
+                   out_dir=out_dir, meshcat=meshcat, replay=replay, log_path=log_path)
+    run = Run(spec)
+    run.advance(progress)
+    metrics = {"path": path_name, **run.base_metrics()}
+    metrics.update(walk_metrics(run.recorder, path, config.gait.start_delay))
+    if perception:
         metrics["warmup_s"] = warmup
-    metrics["time_step_s"] = config.sim.time_step
-    metrics["contact_model"] = config.sim.contact.model
-    metrics["localisation"] = config.perception.localisation if perception else "truth"
-    if out_dir:
-        # What `tercap walk` writes too; also marks a finished run for the notebooks' reuse.
-        write_json(out_dir / "metrics.json", {k: v for k, v in metrics.items() if not k.startswith("_")})
-        A = recorder.array()
-        walk_top_view(out_dir / "top_view.png", scenario, path.as_array(), A[:, [1, 2, 6]],
-                      title=f"tercap walk --path {path_name} on {scenario.name}")
-        if log is not None:
-            footfall_map(out_dir / "footfalls.png", scenario, log.rows, A[:, 1:3],
-                         title=f"Footfall stiffness on {scenario.name} ({path_name})")
-            write_map_outputs(out_dir, sim.eval(sim.mapper, "stiffness_map"), scenario, log, A[:, 1:3],
-                              title=f"GP stiffness map after tercap walk --path {path_name} on {scenario.name}")
-    if replay:
-        sim.save_replay(replay)
-    metrics["_sim"] = sim
-    metrics["_recorder"] = recorder
-    metrics["_log"] = log
-    return metrics
+    title = f"tercap walk --path {path_name} on {scenario.name}"
+    result = run.finish(metrics, map_title=f"GP stiffness map after {title}",
+                        footfalls_title=f"Footfall stiffness on {scenario.name} ({path_name})")
+    if result.out_dir is not None and len(result.trajectory):
+        A = result.trajectory
+        result.files["top_view.png"] = walk_top_view(result.out_dir / "top_view.png", scenario, path.as_array(),
+                                                     A[:, [1, 2, 6]], title=title)
+    return result

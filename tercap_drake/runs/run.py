@@ -1,0 +1,365 @@
+"""One run of the pipeline, the road every command takes: build from a spec, advance, record,
+write the standard outputs, return a :class:`RunResult`.
+
+Stage: runs (uses ``diagrams`` for the wiring; no pipeline logic). A :class:`RunSpec` says which
+robot block (simulated Daisy, HEBI robot, log playback), what drives the gait (a fixed path, a
+planner, or a desired-state source such as a posture sequence), which stages run and where the
+outputs go. :class:`Run` builds the diagram (``diagrams.pipeline``), then :meth:`Run.execute`
+advances it in sample periods, stopping at the duration, when the path is done and the robot
+stood still for one half cycle, when ``stop`` says so, when the robot fell, or when the
+simulation failed (Drake raises in a step, or the base pose turns non-finite), and on Ctrl-C
+(``interrupted``). Whatever ended it, everything measured until then is written:
+
+* as it goes: ``trajectory.csv`` (base pose, at each sample) and ``footfalls.csv`` (each
+  foothold measurement), and the run log (``log_path``) when asked;
+* at the end: ``config.yaml`` (the effective configuration), ``metrics.json`` (the recipe's
+  metrics and ``provenance``), ``map.npz`` / ``map.png`` with a mapper, ``footfalls.png`` on a
+  scenario, and ``replay.html`` (Meshcat's standalone replay) when asked.
+
+The recipes (``walking``, ``exploration``, ``calibration``, ``static_contact``, ``replay``,
+``hardware``) are short: a spec and the metrics of their own kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+import pathlib
+import subprocess
+import sys
+import time
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from tercap_drake.diagrams import pipeline as wiring
+from tercap_drake.runs.records import write_json
+
+SAMPLE_PERIOD = 0.02  # [s] how often a run reads the diagram (trajectory, footfalls, progress, stop)
+
+
+@dataclasses.dataclass
+class RunSpec:
+    """What to run. ``robot``: ``sim`` (on ``scenario``), ``hardware`` (``group``: a hebi-py
+    group) or ``playback`` (``log``: a RunLog). The gait follows ``path`` (a fixed Path), the
+    planner (``planner=True``) or nothing; ``commands`` instead drives the robot from a
+    desired-state source system (then there is no gait)."""
+    name: str                                   # the recipe: walk, explore, calibrate, stand, replay, hardware
+    config: object                              # RunConfig
+    scenario: object = None
+    robot: str = "sim"
+    group: object = None
+    info: object = None
+    event_sink: object = None
+    log: object = None
+    path: object = None
+    planner: bool = False
+    commands: object = None                     # a System with a desired-state (36) output
+    perception: bool = True
+    mapping: bool = True
+    odometry_monitor: bool = False
+    duration: float | None = None
+    stop_when_done: bool = True
+    stop: Callable | None = None                # stop(run) -> bool, read at every sample
+    out_dir: object = None
+    meshcat: object = None                      # live Meshcat (also what a replay records)
+    replay: object = None                       # replay.html path (relative: in out_dir)
+    log_path: object = None                     # run log (JSON lines) for `tercap replay`
+    realtime_rate: float = 0.0                  # 1.0 paces the run on the wall clock (hardware)
+    sample_period: float = SAMPLE_PERIOD
+    add_systems: Callable | None = None         # add_systems(pipeline): more systems, before the build
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run produced: its metrics (as in metrics.json), the files it wrote and the data."""
+    metrics: dict
+    out_dir: pathlib.Path | None
+    files: dict                                   # name -> path
+    footfalls: list                               # footfalls.csv rows (dicts)
+    measurements: list                            # FootholdMeasurement messages
+    sequences: list                               # FootfallSequence messages (the EFSM's)
+    trajectory: np.ndarray                        # (N, 7): t, x, y, z, roll, pitch, yaw
+    stiffness_map: object = None                  # StiffnessMap at the end (with a mapper)
+    stances: list = dataclasses.field(default_factory=list)  # true stance intervals (simulation)
+    odometry: np.ndarray | None = None
+
+    @property
+    def status(self) -> int:
+        """Exit status: 0, or 1 if the robot fell or the simulation failed (130 on Ctrl-C)."""
+        if self.metrics.get("interrupted"):
+            return 130
+        return 1 if self.metrics.get("fell") or self.metrics.get("error") else 0
+
+
+class Run:
+    """A run built from a :class:`RunSpec` (module docstring)."""
+
+    def __init__(self, spec: RunSpec):
+        self.spec = spec
+        cfg = spec.config
+        if spec.robot == "sim" and hasattr(cfg, "check_sim_step"):
+            cfg.check_sim_step()
+        self.out = pathlib.Path(spec.out_dir) if spec.out_dir else None
+        if self.out:
+            self.out.mkdir(parents=True, exist_ok=True)
+        meshcat = spec.meshcat
+        if meshcat is None and spec.replay and spec.robot == "sim":
+            from tercap_drake.diagrams.simulation import make_meshcat
+            meshcat = make_meshcat()  # a recording needs a scene, even without a viewer
+        self.started_at = datetime.datetime.now(datetime.timezone.utc)
+        pcfg = cfg.perception
+        self.writer = None
+        if spec.log_path:
+            from tercap_drake.hardware_interface.run_log import RunLogWriter
+            self.writer = RunLogWriter(spec.log_path, source=spec.robot, rate_hz=pcfg.efsm.rate_hz,
+                                       scenario=getattr(spec.scenario, "name", ""), config=dataclasses.asdict(cfg))
+        try:
+            self._build(spec, meshcat)
+        except BaseException as e:
+            if self.writer is not None:  # a robot that refused to start: say so in its log
+                from tercap_drake.hardware_interface.safety import HardwareStartupError
+                if isinstance(e, HardwareStartupError):
+                    self.writer.write_event(0.0, "startup_refused", {"error": str(e)})
+                self.writer.close()
+            raise
+        self.timing: dict = {}
+        self._closed = False
+
+    def _build(self, spec: RunSpec, meshcat) -> None:
+        from tercap_drake.runs.footfall_log import FootfallLog
+        from tercap_drake.runs.walking import TrajectoryRecorder
+        cfg, pcfg = spec.config, spec.config.perception
+        event_sink = spec.event_sink or (self.writer.write_event if self.writer is not None else None)
+        self.pipe = pipe = wiring.Pipeline(DiagramBuilder(), meshcat=meshcat)
+        wiring.AddRobot(pipe, wiring.RobotSpec(spec.robot, scenario=spec.scenario, sim=getattr(cfg, "sim", None),
+                                               group=spec.group, hardware=getattr(cfg, "hardware", None),
+                                               info=spec.info, event_sink=event_sink, log=spec.log))
+        wiring.AddObserver(pipe, pcfg.observer)
+        if spec.robot != "playback":
+            wiring.AddLocalisation(pipe, pcfg, source=pcfg.localisation if spec.perception else
+                                   ("truth" if spec.robot == "sim" else "odometry"))
+        if spec.perception:
+            wiring.AddPerception(pipe, pcfg, cfg.gait)
+            if spec.odometry_monitor:
+                wiring.AddOdometryMonitor(pipe, pcfg)
+        if spec.robot == "hardware":
+            from tercap_drake.diagrams.hardware import AddMeasuredRobotVisualizer
+            AddMeasuredRobotVisualizer(pipe)
+        if spec.commands is not None:
+            cmd = pipe.builder.AddNamedSystem("commands", spec.commands)
+            wiring.ConnectDesiredState(pipe, cmd.get_output_port())
+        elif spec.path is not None or spec.planner:
+            wiring.AddGait(pipe, cfg.gait)
+        if spec.perception and spec.mapping:
+            from tercap_drake.robot.scenario import Scenario, map_grid
+            wiring.AddMapping(pipe, cfg.mapping, map_grid(spec.scenario if spec.scenario is not None else Scenario()))
+        if spec.planner:
+            wiring.AddPlanner(pipe, spec.scenario, cfg.planner, cfg.gait, cfg.mapping,
+                              clock="wall" if spec.robot == "hardware" else "sim")
+        elif spec.path is not None:
+            wiring.AddFixedPath(pipe, spec.path)
+        if self.writer is not None:
+            wiring.AddRunLogger(pipe, self.writer, pcfg.efsm.rate_hz)
+        if spec.add_systems is not None:
+            spec.add_systems(pipe)
+        pipe.Build(realtime_rate=spec.realtime_rate)
+        self.recorder = TrajectoryRecorder(pipe, self.out / "trajectory.csv" if self.out else None)
+        self.footfall_log = (FootfallLog(pipe, self.out / "footfalls.csv" if self.out else None,
+                                         truth=spec.robot == "sim", scenario=spec.scenario)
+                             if spec.perception else None)
+        self.markers = None
+        if meshcat is not None and self.footfall_log is not None and pipe.visualizer is not None:
+            from tercap_drake.runs.meshcat_markers import FootfallMarkers
+            self.markers = FootfallMarkers(meshcat, pipe.visualizer)
+            self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
+
+    # ------------------------------------------------------------------ running
+    @property
+    def time(self) -> float:
+        return self.pipe.simulator.get_context().get_time()
+
+    @property
+    def simulator(self):
+        return self.pipe.simulator
+
+    def eval(self, system, port: str):
+        return self.pipe.eval(system, port)
+
+    def default_duration(self) -> float:
+        from tercap_drake.runs.walking import estimate_duration
+        if self.spec.duration:
+            return float(self.spec.duration)
+        if self.spec.path is not None:
+            return estimate_duration(self.spec.path, self.spec.config.gait)
+        raise ValueError(f"run '{self.spec.name}': give a duration (nothing bounds it)")
+
+    def advance(self, progress: Callable | None = None, on_sample: Callable | None = None) -> dict:
+        """Advance to the duration or until a stop condition (module docstring). ``progress(run)``
+        and ``on_sample(run, sample)`` are called at every sample. Returns the timing."""
+        spec, pipe = self.spec, self.pipe
+        simulator = pipe.simulator
+        simulator.Initialize()
+        pipe.start_recording()
+        duration = self.default_duration()
+        half = (spec.config.gait.half_cycle_ticks * spec.config.gait.dt) if pipe.gait is not None else 0.0
+        t = simulator.get_context().get_time()
+        wall0 = time.time()
+        done_since, fell, error, interrupted = None, False, None, False
+        try:
+            while t < duration - 1e-9:
+                t = min(duration, t + spec.sample_period)
+                try:
+                    simulator.AdvanceTo(t)
+                except RuntimeError as e:  # a solver or geometry failure inside Drake, a dead worker
+                    t = simulator.get_context().get_time()
+                    error = f"the simulation failed at t = {t:.3f} s: {e}"
+                    break
+                s = self.recorder.sample()
+                if spec.robot == "sim" and not all(math.isfinite(v) for v in s.pose):
+                    error = f"the simulated base pose became non-finite at t = {t:.3f} s"
+                    break
+                if self.footfall_log is not None:
+                    self.footfall_log.poll()
+                if on_sample:
+                    on_sample(self, s)
+                if progress:
+                    progress(self)
+                if spec.robot == "sim" and self.recorder.fell(s):
+                    fell = True
+                    break
+                if spec.stop is not None and spec.stop(self):
+                    break
+                if spec.stop_when_done and pipe.gait is not None and s.done:
+                    done_since = t if done_since is None else done_since
+                    if t - done_since >= half:
+                        break
+                else:
+                    done_since = None
+        except KeyboardInterrupt:
+            interrupted = True  # everything measured so far is written by finish()
+            t = simulator.get_context().get_time()
+        self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
+                       "fell": fell, "error": error, "interrupted": interrupted}
+        return self.timing
+
+    # ------------------------------------------------------------------ results
+    def base_metrics(self) -> dict:
+        """Metrics every run has: timing, outcome, footfalls, localisation."""
+        spec, tm = self.spec, self.timing
+        m = {"scenario": getattr(spec.scenario, "name", None), "sim_time_s": tm["sim_time_s"],
+             "wall_time_s": tm["wall_time_s"],
+             "realtime_factor": tm["sim_time_s"] / max(tm["wall_time_s"], 1e-9),
+             "fell": tm["fell"], "interrupted": tm["interrupted"], "error": tm["error"]}
+        if self.footfall_log is not None:
+            m.update(self.footfall_log.summary(after=spec.config.gait.start_delay))
+        if self.recorder.samples and spec.robot == "sim":
+            m.update(self.recorder.localisation_error())
+        if spec.robot == "sim":
+            m["time_step_s"] = spec.config.sim.time_step
+            m["contact_model"] = spec.config.sim.contact.model
+            m["foot_geometry"] = spec.config.sim.contact.foot_geometry
+        m["localisation"] = spec.config.perception.localisation if spec.perception else "truth"
+        return m
+
+    def stiffness_map(self):
+        return self.eval(self.pipe.mapper, "stiffness_map") if self.pipe.mapper is not None else None
+
+    def finish(self, metrics: dict, *, map_title: str = "", footfalls_title: str = "") -> RunResult:
+        """Close the recorders and write the standard outputs; returns the RunResult."""
+        from tercap_drake.runs.walking import write_map_outputs
+        self.close()
+        out, files = self.out, {}
+        smap = self.stiffness_map()
+        walked = self.recorder.array()[:, 1:3] if self.recorder.samples else None
+        rows = self.footfall_log.rows if self.footfall_log is not None else []
+        metrics = dict(metrics)
+        metrics["provenance"] = provenance(self.spec, self.started_at)
+        if out:
+            files["config.yaml"] = write_config_yaml(out / "config.yaml", self.spec.config)
+            if self.recorder.samples:
+                files["trajectory.csv"] = out / "trajectory.csv"
+            if self.footfall_log is not None:
+                files["footfalls.csv"] = out / "footfalls.csv"
+            if smap is not None:
+                write_map_outputs(out, smap, self.spec.scenario, self.footfall_log, walked,
+                                  title=map_title or f"GP stiffness map after tercap {self.spec.name}")
+                files["map.npz"], files["map.png"] = out / "map.npz", out / "map.png"
+            if self.spec.scenario is not None and self.footfall_log is not None and walked is not None:
+                from tercap_drake.runs.plots import footfall_map
+                files["footfalls.png"] = footfall_map(out / "footfalls.png", self.spec.scenario, rows, walked,
+                                                      title=footfalls_title or f"Footfalls ({self.spec.name})")
+        if self.spec.replay:
+            replay = pathlib.Path(self.spec.replay)
+            if out and not replay.is_absolute() and replay.parent == pathlib.Path("."):
+                replay = out / replay
+            written = self.pipe.save_replay(replay)
+            if written is not None:
+                files["replay.html"] = written
+        if out:
+            files["metrics.json"] = write_json(out / "metrics.json", metrics)
+        log = self.footfall_log
+        return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows,
+                         measurements=list(log.measurements) if log else [],
+                         sequences=list(log.sequences) if log else [],
+                         trajectory=self.recorder.array() if self.recorder.samples else np.zeros((0, 7)),
+                         stiffness_map=smap, stances=list(log.stances) if log else [],
+                         odometry=np.array(self.recorder.odometry) if self.recorder.odometry else None)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self.recorder.close()
+        if self.footfall_log is not None:
+            self.footfall_log.close()
+        if self.writer is not None:
+            self.writer.close()
+
+
+# --------------------------------------------------------------------------- provenance
+
+# The command line that started this process's runs: the tercap CLI records its own argv here
+# (a library caller's runs record sys.argv).
+INVOCATION: list[str] | None = None
+
+def git_commit() -> str | None:
+    """The commit of the checkout this package runs from (None for an installed package)."""
+    here = pathlib.Path(__file__).resolve().parents[1]
+    try:
+        top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel"], capture_output=True,
+                             text=True, timeout=5)
+        if top.returncode != 0 or pathlib.Path(top.stdout.strip()) / "tercap_drake" != here:
+            return None
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "") if head.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def provenance(spec: RunSpec, started_at) -> dict:
+    """How the run was made: enough to run it again."""
+    import platform
+
+    import tercap_drake
+    try:
+        from importlib.metadata import version
+        drake = version("drake")
+    except Exception:  # noqa: BLE001 - a Drake built from source
+        drake = None
+    return {"version": tercap_drake.__version__, "command": list(INVOCATION or sys.argv), "run": spec.name,
+            "started_at": started_at.isoformat(timespec="seconds"),
+            "scenario": getattr(spec.scenario, "name", None), "git_commit": git_commit(),
+            "python": platform.python_version(), "drake": drake, "platform": platform.platform()}
+
+
+def write_config_yaml(path, config) -> pathlib.Path:
+    """The effective configuration, every key (Drake's typed YAML: ``--config`` reads it back)."""
+    from pydrake.common.yaml import yaml_dump_typed
+    path = pathlib.Path(path)
+    path.write_text(yaml_dump_typed(config))
+    return path
