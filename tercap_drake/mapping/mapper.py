@@ -170,13 +170,14 @@ class StiffnessMapVisualizer(LeafSystem):
         self.draw_kw = draw_kw
         self.drawn_version = None
         self.draw_count = 0
-        self._u = self.DeclareAbstractInputPort("stiffness_map", AbstractValue.Make(None))
+        # (an empty tuple models "no map yet": Drake >= 1.52 cannot make an AbstractValue of None)
+        self._u = self.DeclareAbstractInputPort("stiffness_map", AbstractValue.Make(()))
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
 
     def _publish(self, context):
         smap = self._u.Eval(context) if self._u.HasValue(context) else None
-        if smap is None or smap.version == self.drawn_version:
+        if not isinstance(smap, StiffnessMap) or smap.version == self.drawn_version:
             return
         draw_stiffness_map(self.meshcat, smap, self.path, **self.draw_kw)
         self.drawn_version = smap.version
