@@ -122,7 +122,8 @@ class GaitConfig:
 
 
 def limit_angle(a: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
+    """Wrap an angle to (-pi, pi] (eq. 14's limit_angle; the thesis writes (0, 2 pi), which would
+    always turn the same way round: the shorter turn is meant)."""
     return math.atan2(math.sin(a), math.cos(a))
 
 

@@ -15,7 +15,8 @@ localised base pose X_MB into Cartesian foot states:
   thesis' -7..-10 N (Tables 2, 3); removing its inertia is what keeps a swinging or rising leg
   near 0 N (uncompensated it read up to 8-9 N when decelerating, enough for a phantom contact:
   on a recorded mixed-terrain walk the share of in-air ticks above 4 N fell from 6.7 % to
-  0.3 %). ``ObserverConfig.dynamics = False`` gives the quasi-static eq. 2 alone.
+  0.3 %). ``ObserverConfig.dynamics = False`` drops the inertia term only (eq. 2 with the legs' weight
+  still removed; no setting gives the thesis' plain eq. 2, whose raised legs read their weight).
 
 The stage sees only what a real Daisy also gives; it never reads simulator internals. A leg at a
 kinematic singularity (stretched straight, e.g. all-zero joint readings before the first real

@@ -43,7 +43,9 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    likewise a fit that fails the gates but is at least ``stiff_ratio`` (3) times as stiff as the
    leg's reference is kept (``fit = "stiff"``): its rho is small whatever the fit's error;
 4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
-   stiffness scale (Table 5 means by default).
+   stiffness scale: an installed scale (``tercap calibrate --install``), else the package's
+   models/stiffness_scale.yaml (the simulated Daisy's own calibration on the mattress), else
+   ``t_k`` (the thesis' Table 5 means by default; :func:`resolve_stiffness_scale`).
 
 The stiffness scale file (``models/stiffness_scale.yaml``, written by the calibration command)::
 
