@@ -46,12 +46,12 @@ class _MeasuredPose(LeafSystem):
         out.SetFromVector(x)
 
 
-def AddHebiDaisy(pipe: Pipeline, group, config, *, scenario=None, info=None, event_sink=None):
+def AddHebiDaisy(pipe: Pipeline, group, config, *, scenario=None, info=None, event_sink=None, clock=None):
     """The HEBI system on ``group`` (``connect_daisy`` for the robot, ``make_imitation_group`` or a
     software-in-the-loop group as stand-ins) as ``pipe.robot``; ``scenario`` gives the arena (map
     grid, planner bounds) and the pose the odometry starts from."""
     pipe.robot = pipe.builder.AddNamedSystem("robot", HebiHardwareSystem(group, config, info=info,
-                                                                         event_sink=event_sink))
+                                                                         event_sink=event_sink, clock=clock))
     pipe.robot_kind, pipe.scenario = "hardware", scenario
     return pipe.robot
 

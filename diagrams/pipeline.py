@@ -56,6 +56,7 @@ class RobotSpec:
     info: object = None            # hebi group info (hardware)
     event_sink: object = None      # callback(t, kind, data) for the hardware's safety events
     log: object = None             # RunLog (playback)
+    clock: object = None           # the hardware's watchdog clock (default: monotonic wall clock)
     publish_period: float = 1.0 / 32.0
 
 
@@ -134,7 +135,7 @@ def AddRobot(pipe: Pipeline, spec: RobotSpec):
     elif spec.kind == "hardware":
         from tercap_drake.diagrams.hardware import AddHebiDaisy
         AddHebiDaisy(pipe, spec.group, spec.hardware, scenario=spec.scenario, info=spec.info,
-                     event_sink=spec.event_sink)
+                     event_sink=spec.event_sink, clock=spec.clock)
     elif spec.kind == "playback":
         from tercap_drake.diagrams.replay import AddLogPlayback
         AddLogPlayback(pipe, spec.log)

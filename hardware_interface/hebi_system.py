@@ -28,6 +28,7 @@ import contextlib
 import dataclasses
 import io
 import logging
+import math
 import time
 
 import numpy as np
@@ -66,6 +67,11 @@ class HebiConfig:
     request (so the actuator types cannot be checked); set false for the imitation group.
     ``base_module_rpy``: roll, pitch, yaw [rad] of R_BM for each leg's J1 module.
     ``fallback_gravity_B``: gravity in B assumed when no module orientation is available.
+
+    What the modules and the loop accept (``validate_config``, refused before anything is sent):
+    ``rate_hz`` finite and at least 4 commands per command lifetime, at most 1 kHz;
+    ``command_lifetime_ms`` 10-5000 (hebi-py refuses more than 5000); ``feedback_frequency_hz``
+    1-1000; ``firmware_position_margin`` 0-0.5 rad (the widened limits stay ordered).
     """
     family: str = "Daisy"
     names: list[str] = dataclasses.field(default_factory=daisy.joint_names)
@@ -87,16 +93,42 @@ class HebiConfig:
         default_factory=lambda: [0.0, 0.0, -daisy.GRAVITY])
 
 
+COMMANDS_PER_LIFETIME = 4        # a module must receive at least this many set points per lifetime
+LIFETIME_RANGE_MS = (10, 5000)   # hebi-py refuses a command lifetime above 5000 ms
+FEEDBACK_RANGE_HZ = (1.0, 1000.0)
+MAX_RATE_HZ = 1000.0
+MAX_POSITION_MARGIN = 0.5        # [rad]
+
+
 def validate_config(cfg: HebiConfig) -> None:
+    """Refuse a configuration the modules would not accept, or that could not keep them driven
+    (ConfigError naming the key, before anything is sent)."""
     def bad(key, why):
         raise ConfigError(f"hebi.{key}: {why}")
     if cfg.on_fault not in safety.ON_FAULT_CHOICES:
         bad("on_fault", f"expected one of {', '.join(safety.ON_FAULT_CHOICES)}, got {cfg.on_fault!r}")
     if len(cfg.names) != N or len(set(cfg.names)) != N:
         bad("names", f"expected {N} distinct module names, got {len(cfg.names)}")
-    for key in ("feedback_frequency_hz", "rate_hz", "command_lifetime_ms"):
-        if not getattr(cfg, key) > 0:
-            bad(key, f"must be positive, got {getattr(cfg, key)!r}")
+    for key in ("feedback_frequency_hz", "rate_hz", "command_lifetime_ms", "feedback_poll_timeout_ms",
+                "startup_feedback_timeout_ms", "lookup_timeout_ms"):
+        v = getattr(cfg, key)
+        if not (np.isfinite(v) and v > 0):
+            bad(key, f"must be a positive finite number, got {v!r}")
+    lo, hi = LIFETIME_RANGE_MS
+    if not lo <= cfg.command_lifetime_ms <= hi:
+        bad("command_lifetime_ms", f"must be within {lo}-{hi} ms (what the modules accept), got {cfg.command_lifetime_ms}")
+    lo, hi = FEEDBACK_RANGE_HZ
+    if not lo <= cfg.feedback_frequency_hz <= hi:
+        bad("feedback_frequency_hz", f"must be within {lo:g}-{hi:g} Hz, got {cfg.feedback_frequency_hz}")
+    need = COMMANDS_PER_LIFETIME * 1000.0 / cfg.command_lifetime_ms
+    if cfg.rate_hz < need:
+        bad("rate_hz", f"{cfg.rate_hz:g} Hz sends fewer than {COMMANDS_PER_LIFETIME} commands per command lifetime "
+                       f"({cfg.command_lifetime_ms} ms): at least {need:g} Hz")
+    if cfg.rate_hz > MAX_RATE_HZ:
+        bad("rate_hz", f"must be at most {MAX_RATE_HZ:g} Hz, got {cfg.rate_hz:g}")
+    if not 0.0 <= cfg.firmware_position_margin <= MAX_POSITION_MARGIN:
+        bad("firmware_position_margin", f"must be within 0-{MAX_POSITION_MARGIN} rad (it widens the model's "
+                                        f"limits for the firmware), got {cfg.firmware_position_margin!r}")
     if np.shape(cfg.base_module_rpy) != (daisy.NUM_LEGS, 3):
         bad("base_module_rpy", f"expected {daisy.NUM_LEGS} rows of [roll, pitch, yaw]")
     g = np.asarray(cfg.fallback_gravity_B, float)
@@ -186,12 +218,18 @@ class HebiHardwareSystem(LeafSystem):
     object, like the group itself: one system drives one run).
     """
 
-    def __init__(self, group, config: HebiConfig | None = None, *, info=None, event_sink=None):
+    def __init__(self, group, config: HebiConfig | None = None, *, info=None, event_sink=None, clock=None):
         super().__init__()
         cfg = self._config = config or HebiConfig()
         validate_config(cfg)
         self._group = group
         self._event_sink = event_sink
+        # The watchdog and the command pacing run on this clock (seconds, monotonic): the wall
+        # clock on the robot; tests may hand in the simulation's time.
+        self._clock = clock or time.monotonic
+        self.loop = safety.LoopStats(cfg.command_lifetime_ms / 1000.0)
+        self._min_spacing = safety.MIN_SPACING_FRACTION / cfg.rate_hz
+        self._last_q = None
         self.fault_events: list[FaultEvent] = []
         self._notices: set[str] = set()
         if group.size != N:
@@ -292,21 +330,30 @@ class HebiHardwareSystem(LeafSystem):
         if problem is not None:
             raise HardwareStartupError(f"first feedback is unusable: {problem}")
         xd.get_mutable_vector(self._xd["q_hold"]).SetFromVector(sample[0])
+        self._last_q = np.array(sample[0], float)
+        self._good_wall = self._clock()
 
     # ------------------------------------------------------------------ control tick
     def _tick(self, context, xd):
         t = context.get_time()
+        now = self._clock()
+        stall = self.loop.stall(now)
+        if stall is not None:  # the loop itself stopped: the modules may have dropped their set points
+            self._trip(xd, t, "loop_stall", stall)
         sample = self._poll(self._config.feedback_poll_timeout_ms)
         problem = None
         if sample is not None and self._is_fresh(context, sample):
             problem = self._store(xd, sample, t)
+            if problem is None:
+                self._good_wall, self._last_q = now, np.array(sample[0], float)
+        # feedback age on the wall clock: a stalled process cannot hide it
+        age = now - self._good_wall
+        xd.get_mutable_vector(self._xd["feedback_age"]).SetAtIndex(0, age)
         internal = xd.get_mutable_vector(self._xd["internal"])
-        t_last_good = internal.GetAtIndex(0)
-        xd.get_mutable_vector(self._xd["feedback_age"]).SetAtIndex(0, t - t_last_good)
         if problem is not None:
             self._trip(xd, t, "nan_feedback", problem)
         else:
-            stale = safety.watchdog_fault(t, t_last_good, self._lifetime_s)
+            stale = safety.watchdog_fault(now, self._good_wall, self._lifetime_s)
             if stale is not None:
                 self._trip(xd, t, "stale_feedback", stale)
 
@@ -317,17 +364,42 @@ class HebiHardwareSystem(LeafSystem):
         if not (np.all(np.isfinite(desired)) and np.all(np.isfinite(tau_ff))):
             self._trip(xd, t, "nonfinite_command", "desired_state or tau_feedforward is not finite")
 
-        if xd.get_vector(self._xd["fault"]).GetAtIndex(0) > 0:
+        faulted = xd.get_vector(self._xd["fault"]).GetAtIndex(0) > 0
+        internal.SetAtIndex(2, internal.GetAtIndex(2) + 1)
+        # Ticks that come faster than the rate (the simulator catching up after a stall) send
+        # nothing: the next command goes out with the present's set point, never a burst of late
+        # ones. A fault's first command always goes out.
+        if self.loop.too_soon(now, self._min_spacing) and not (faulted and not self.loop.fault_sent):
+            self.loop.skipped += 1
+            return
+        if faulted:
             position, velocity, effort = safety.fault_command(
                 self._config.on_fault, xd.get_vector(self._xd["q_hold"]).CopyToVector())
+            self.loop.fault_sent = True
         else:
             position, velocity, effort = safety.clamp_command(desired[:N], desired[N:], tau_ff)
+        sent = self._send(position, velocity, effort, now)
+        internal.SetAtIndex(3, internal.GetAtIndex(3) + sent)
+
+    def _send(self, position, velocity, effort, now: float) -> bool:
         self._cmd.position = position
         self._cmd.velocity = velocity
         self._cmd.effort = effort
         sent = bool(self._group.send_command(self._cmd))
-        internal.SetAtIndex(2, internal.GetAtIndex(2) + 1)
-        internal.SetAtIndex(3, internal.GetAtIndex(3) + sent)
+        self.loop.sent(now)
+        return sent
+
+    def hold_now(self, reason: str, t: float = math.nan) -> None:
+        """Safe stop: send a hold command (the last good measured positions, zero velocity and
+        effort; ``limp`` sends NaN) at once, outside the control tick, and log why (Ctrl-C,
+        SIGTERM, an exception, the end of a run)."""
+        if self._last_q is None:
+            return
+        position, velocity, effort = safety.fault_command(self._config.on_fault, self._last_q)
+        self._send(position, velocity, effort, self._clock())
+        _log.warning("safe stop (%s): %s sent", reason, self._config.on_fault)
+        if self._event_sink is not None:
+            self._event_sink(float(t), "safe_stop", {"reason": reason, "action": self._config.on_fault})
 
     def _trip(self, xd, t: float, kind: str, detail: str) -> None:
         fault = xd.get_mutable_vector(self._xd["fault"])
@@ -357,8 +429,12 @@ class HebiHardwareSystem(LeafSystem):
         return self._config
 
     def status(self, context) -> dict:
-        """Counters of a context: ticks, commands sent (accepted by hebi-py), fresh samples."""
+        """Counters of a context: ticks, commands sent (accepted by hebi-py), fresh samples, the
+        loop's command gaps on the wall clock, and the first fault's kind and detail."""
         internal = context.get_discrete_state(self._xd["internal"]).CopyToVector()
+        first = self.fault_events[0] if self.fault_events else None
         return {"ticks": int(internal[2]), "commands_sent": int(internal[3]),
                 "fresh_samples": int(internal[4]), "t_last_good": float(internal[0]),
-                "faulted": bool(context.get_discrete_state(self._xd["fault"]).GetAtIndex(0))}
+                "faulted": bool(context.get_discrete_state(self._xd["fault"]).GetAtIndex(0)),
+                "fault_reason": f"{first.kind}: {first.detail}" if first else None,
+                **self.loop.summary()}

@@ -34,8 +34,8 @@ class HardwareStartupError(RuntimeError):
 
 @dataclasses.dataclass(frozen=True)
 class FaultEvent:
-    """A safety event: ``time`` [s] of the Drake context, ``kind`` (``stale_feedback``,
-    ``nan_feedback``, ``nonfinite_command``), ``detail`` a human-readable sentence and
+    """A safety event: ``time`` [s] of the Drake context, ``kind`` (``loop_stall``,
+    ``stale_feedback``, ``nan_feedback``, ``nonfinite_command``), ``detail`` a human-readable sentence and
     ``action`` what the system did (``hold`` or ``limp``)."""
     time: float
     kind: str
@@ -86,6 +86,56 @@ def fault_command(action: str, q_hold: np.ndarray):
         nan = np.full(n, np.nan)
         return nan, nan.copy(), nan.copy()
     raise ValueError(f"on_fault: expected one of {ON_FAULT_CHOICES}, got {action!r}")
+
+
+# --------------------------------------------------------------------------- the loop's clock
+
+MIN_SPACING_FRACTION = 0.7   # ticks closer than this x the period (catching up) send nothing
+BURST_WINDOW_S = 0.1
+
+
+class LoopStats:
+    """The control loop on the wall clock: when commands went out, gaps between them, bursts.
+
+    ``stall(now)`` names a stall (more than one command lifetime since the last command: the
+    modules dropped their set points); ``too_soon(now, spacing)`` says a tick comes faster than
+    the rate (the simulator catching up after a stall) and should send nothing."""
+
+    def __init__(self, lifetime_s: float):
+        self.lifetime_s = lifetime_s
+        self.last = None
+        self.gaps: list[float] = []
+        self.window: list[float] = []
+        self.burst_max = 0
+        self.skipped = 0
+        self.fault_sent = False
+
+    def stall(self, now: float) -> str | None:
+        if self.last is None:
+            return None
+        gap = now - self.last
+        if gap > self.lifetime_s:
+            return (f"the control loop stalled: {gap * 1e3:.0f} ms without a command "
+                    f"(command lifetime {self.lifetime_s * 1e3:.0f} ms)")
+        return None
+
+    def too_soon(self, now: float, spacing: float) -> bool:
+        return self.last is not None and now - self.last < spacing
+
+    def sent(self, now: float) -> None:
+        if self.last is not None:
+            self.gaps.append(now - self.last)
+        self.last = now
+        self.window = [t for t in self.window if t > now - BURST_WINDOW_S] + [now]
+        self.burst_max = max(self.burst_max, len(self.window))
+
+    def summary(self) -> dict:
+        g = np.asarray(self.gaps, float)
+        return {"command_gap_max_ms": float(g.max() * 1e3) if g.size else 0.0,
+                "command_gap_p99_ms": float(np.percentile(g, 99) * 1e3) if g.size else 0.0,
+                "command_gaps_over_lifetime": int(np.sum(g > self.lifetime_s)),
+                "burst_max_commands_per_100ms": int(self.burst_max),
+                "catch_up_ticks_skipped": int(self.skipped)}
 
 
 # --------------------------------------------------------------------------- watchdog

@@ -30,8 +30,9 @@ def test_hardware_diagram_has_the_simulation_pipeline():
     names = {s.get_name() for s in hd.builder.GetSystems()}
     assert {"robot", "observer", "leg_odometry", "contact_estimator", "efsm", "stiffness_extractor",
             "gp_mapper", "gait"} <= names
-    diagram, simulator = hd.Build()  # (not paced on the wall clock: as fast as possible for the test)
+    diagram, simulator = hd.Build(realtime_rate=1.0)  # the robot's loop runs on the wall clock
     simulator.Initialize()
+    simulator.ResetStatistics()  # pace from here
     simulator.AdvanceTo(0.2)
     # The imitation group echoes commands: measured joints follow the gait's set points.
     ctx = hd.robot.GetMyContextFromRoot(simulator.get_context())

@@ -89,16 +89,27 @@ class WrappedGroup:
         return out
 
 
-def build(group, config=None, q_d=Q_D, v_d=V_D, tau_ff=None, **kwargs):
+class SimClock:
+    """The watchdog's clock read off the simulation (these tests run as fast as they can)."""
+    sim = None
+
+    def __call__(self) -> float:
+        return self.sim.get_context().get_time() if self.sim is not None else 0.0
+
+
+def build(group, config=None, q_d=Q_D, v_d=V_D, tau_ff=None, clock=None, **kwargs):
     config = config or HebiConfig(require_module_info=False)
     b = DiagramBuilder()
-    system = b.AddSystem(HebiHardwareSystem(group, config, **kwargs))
+    clock = clock or SimClock()
+    system = b.AddSystem(HebiHardwareSystem(group, config, clock=clock, **kwargs))
     src = b.AddSystem(ConstantVectorSource(np.concatenate([q_d, v_d])))
     b.Connect(src.get_output_port(), system.GetInputPort("desired_state"))
     if tau_ff is not None:
         ff = b.AddSystem(ConstantVectorSource(np.asarray(tau_ff, float)))
         b.Connect(ff.get_output_port(), system.GetInputPort("tau_feedforward"))
     sim = Simulator(b.Build())
+    if isinstance(clock, SimClock):
+        clock.sim = sim
     sim.Initialize()
     ctx = system.GetMyContextFromRoot(sim.get_context())
     out = lambda name: system.GetOutputPort(name).Eval(ctx).copy()
@@ -402,3 +413,87 @@ def test_effective_command_rate_in_real_time():
     print(f"\neffective command rate on the imitation group: {rate:.1f} Hz "
           f"(target 250 Hz, realtime factor {sim.get_actual_realtime_rate():.3f})")
     assert system.fault_events == []
+
+
+# ---------------------------------------------------------------- the loop on the wall clock
+
+class StallableClock:
+    """Simulation time plus whatever stalls the test injects (the wall clock running on while
+    the process did not)."""
+    sim = None
+    offset = 0.0
+
+    def __call__(self) -> float:
+        return (self.sim.get_context().get_time() if self.sim is not None else 0.0) + self.offset
+
+
+def _advance_ticks(sim, n):
+    sim.AdvanceTo(sim.get_context().get_time() + n * DT)
+
+
+def test_a_stall_longer_than_the_command_lifetime_is_a_fault_that_holds():
+    """Measured on the clock, not on simulated time: 300 ms without a command (the process was
+    stopped) trips 'loop_stall' at the next tick, which sends the hold at once."""
+    g, clock = WrappedGroup(), StallableClock()
+    sim, system, ctx, _, out = build(g, clock=clock)
+    clock.sim = sim
+    _advance_ticks(sim, 10)
+    q_before = out("q")
+    clock.offset += 0.3
+    _advance_ticks(sim, 1)
+    assert [e.kind for e in system.fault_events] == ["loop_stall"]
+    st = system.status(ctx)
+    assert st["faulted"] and st["fault_reason"].startswith("loop_stall: the control loop stalled: 30")
+    assert st["command_gaps_over_lifetime"] == 1 and st["command_gap_max_ms"] > 300
+    np.testing.assert_allclose(g.sent[-1]["position"], q_before)
+    np.testing.assert_array_equal(g.sent[-1]["velocity"], np.zeros(N))
+
+
+def test_a_short_stall_skips_to_the_present_without_a_burst():
+    """The simulator catches a 60 ms stall up in a burst of ticks; they send nothing until the
+    clock allows the next command: no late commands, and no fault below the lifetime."""
+    g, clock = WrappedGroup(), StallableClock()
+    sim, system, ctx, _, out = build(g, clock=clock)
+    clock.sim = sim
+    _advance_ticks(sim, 10)
+    sent_before = len(g.sent)
+    # a stall: the clock runs on 60 ms, then 15 ticks arrive within 2 ms of it (catching up)
+    clock.offset += 0.06
+    for k in range(15):
+        clock.offset -= DT - 0.002 / 15
+        _advance_ticks(sim, 1)
+    assert not system.fault_events
+    assert len(g.sent) - sent_before <= 2           # one command for the present, not 15
+    st = system.status(ctx)
+    assert st["catch_up_ticks_skipped"] >= 13 and st["burst_max_commands_per_100ms"] <= 1.5 * 250 * 0.1
+
+
+def test_safe_stop_sends_a_hold_and_logs_it(tmp_path):
+    g = WrappedGroup()
+    writer = RunLogWriter(tmp_path / "run.jsonl", source="hardware", rate_hz=250.0)
+    sim, system, ctx, _, out = build(g, event_sink=writer.write_event)
+    _advance_ticks(sim, 5)
+    q = out("q")
+    n = len(g.sent)
+    system.hold_now("SIGTERM", t=sim.get_context().get_time())
+    writer.close()
+    assert len(g.sent) == n + 1
+    np.testing.assert_allclose(g.sent[-1]["position"], q)
+    np.testing.assert_array_equal(g.sent[-1]["velocity"], np.zeros(N))
+    stops = [e for e in read_run_log(tmp_path / "run.jsonl").events if e["kind"] == "safe_stop"]
+    assert stops and stops[0]["data"] == {"reason": "SIGTERM", "action": "hold"}
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"rate_hz": float("inf")}, "hebi.rate_hz: must be a positive finite number, got inf"),
+    ({"rate_hz": 5.0}, "hebi.rate_hz: 5 Hz sends fewer than 4 commands per command lifetime (100 ms): at least 40 Hz"),
+    ({"rate_hz": 5000.0}, "hebi.rate_hz: must be at most 1000 Hz"),
+    ({"command_lifetime_ms": 60000}, "hebi.command_lifetime_ms: must be within 10-5000 ms"),
+    ({"firmware_position_margin": -10.0}, "hebi.firmware_position_margin: must be within 0-0.5 rad"),
+    ({"feedback_frequency_hz": 0.0}, "hebi.feedback_frequency_hz: must be a positive finite number"),
+])
+def test_a_configuration_the_modules_cannot_take_is_refused_before_anything_is_sent(change, needle):
+    g = WrappedGroup()
+    with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        HebiHardwareSystem(g, dataclasses.replace(HebiConfig(require_module_info=False), **change))
+    assert g.sent == []

@@ -40,6 +40,14 @@ from tercap_drake.runs.records import write_json
 SAMPLE_PERIOD = 0.02  # [s] how often a run reads the diagram (trajectory, footfalls, progress, stop)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what timeout, CI cancel, systemd and docker stop send), handled as Ctrl-C is."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 @dataclasses.dataclass
 class RunSpec:
     """What to run. ``robot``: ``sim`` (on ``scenario``), ``hardware`` (``group``: a hebi-py
@@ -70,6 +78,7 @@ class RunSpec:
     realtime_rate: float = 0.0                  # 1.0 paces the run on the wall clock (hardware)
     sample_period: float = SAMPLE_PERIOD
     add_systems: Callable | None = None         # add_systems(pipeline): more systems, before the build
+    clock: Callable | None = None               # the hardware's watchdog clock (default: monotonic wall clock)
 
 
 @dataclasses.dataclass
@@ -88,9 +97,10 @@ class RunResult:
 
     @property
     def status(self) -> int:
-        """Exit status: 0, or 1 if the robot fell or the simulation failed (130 on Ctrl-C)."""
+        """Exit status: 0, or 1 if the robot fell or the simulation failed; 130 after Ctrl-C,
+        143 after SIGTERM (the shell's 128 + signal)."""
         if self.metrics.get("interrupted"):
-            return 130
+            return 143 if self.metrics.get("signal") == "SIGTERM" else 130
         return 1 if self.metrics.get("fell") or self.metrics.get("error") else 0
 
 
@@ -136,7 +146,8 @@ class Run:
         self.pipe = pipe = wiring.Pipeline(DiagramBuilder(), meshcat=meshcat)
         wiring.AddRobot(pipe, wiring.RobotSpec(spec.robot, scenario=spec.scenario, sim=getattr(cfg, "sim", None),
                                                group=spec.group, hardware=getattr(cfg, "hardware", None),
-                                               info=spec.info, event_sink=event_sink, log=spec.log))
+                                               info=spec.info, event_sink=event_sink, log=spec.log,
+                                               clock=spec.clock))
         wiring.AddObserver(pipe, pcfg.observer)
         if spec.robot != "playback":
             wiring.AddLocalisation(pipe, pcfg, source=pcfg.localisation if spec.perception else
@@ -202,12 +213,19 @@ class Run:
         spec, pipe = self.spec, self.pipe
         simulator = pipe.simulator
         simulator.Initialize()
+        if spec.realtime_rate > 0:
+            simulator.ResetStatistics()  # pace from now (Initialize reads the first feedback), no catch-up
         pipe.start_recording()
         duration = self.default_duration()
         half = (spec.config.gait.half_cycle_ticks * spec.config.gait.dt) if pipe.gait is not None else 0.0
         t = simulator.get_context().get_time()
         wall0 = time.time()
-        done_since, fell, error, interrupted = None, False, None, False
+        done_since, fell, error, interrupted, signal_name = None, False, None, False, None
+        import signal
+        import threading
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:
             while t < duration - 1e-9:
                 t = min(duration, t + spec.sample_period)
@@ -238,11 +256,15 @@ class Run:
                         break
                 else:
                     done_since = None
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             interrupted = True  # everything measured so far is written by finish()
+            signal_name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
             t = simulator.get_context().get_time()
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
         self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
-                       "fell": fell, "error": error, "interrupted": interrupted}
+                       "fell": fell, "error": error, "interrupted": interrupted, "signal": signal_name}
         return self.timing
 
     # ------------------------------------------------------------------ results
@@ -253,6 +275,8 @@ class Run:
              "wall_time_s": tm["wall_time_s"],
              "realtime_factor": tm["sim_time_s"] / max(tm["wall_time_s"], 1e-9),
              "fell": tm["fell"], "interrupted": tm["interrupted"], "error": tm["error"]}
+        if tm.get("signal"):
+            m["signal"] = tm["signal"]
         if self.footfall_log is not None:
             m.update(self.footfall_log.summary(after=spec.config.gait.start_delay))
         if self.recorder.samples and spec.robot == "sim":
