@@ -82,6 +82,8 @@ class Pipeline:
     gait: object = None
     mapper: object = None
     planner: object = None
+    lcm: object = None              # the DrakeLcm of an LCM pose source
+    pose_decoder: object = None
     logger: object = None
     visualizer: object = None
     diagram: object = None
@@ -187,15 +189,42 @@ def AddLocalisation(pipe: Pipeline, pcfg, *, X_OP_port=None, source: str | None 
             b.ExportInput(loc.GetInputPort("X_OP"), "X_OP")
         pipe.localisation = loc
         port = loc.GetOutputPort("X_MB")
+    elif source == "lcm":
+        port = AddLcmPose(pipe, pcfg)
     elif source == "odometry":
         pipe.localisation = _add_leg_odometry(pipe, pcfg, "leg_odometry")
         port = pipe.localisation.GetOutputPort("X_MB")
     else:
-        raise ValueError(f"localisation must be camera, odometry or truth, got {source!r}")
+        raise ValueError(f"localisation must be camera, lcm, odometry or truth, got {source!r}")
     pipe.X_MB_port = port
     if pipe.observer is not None:
         b.Connect(port, pipe.observer.GetInputPort("X_MB"))
     return port
+
+
+def AddLcmPose(pipe: Pipeline, pcfg, lcm=None):
+    """Eq. 1 on a tracker's pose received over LCM (``pcfg.lcm_pose``): Drake's LcmSubscriberSystem
+    of the documented message (localisation.LcmPoseConfig), decoded to X_OP, through the frame
+    chain. ``lcm``: a DrakeLcm to use (default: one on ``lcm_pose.url``, pumped by an
+    LcmInterfaceSystem in the diagram). Returns the X_MB port."""
+    from drake import lcmt_viewer_draw
+    from pydrake.lcm import DrakeLcm
+    from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+
+    from tercap_drake.perception.localisation import LcmPoseDecoder
+    b = pipe.builder
+    cfg = pcfg.lcm_pose
+    lcm = lcm or DrakeLcm(cfg.url)
+    b.AddNamedSystem("lcm_interface", LcmInterfaceSystem(lcm))
+    sub = b.AddNamedSystem("pose_subscriber", LcmSubscriberSystem.Make(channel=cfg.channel,
+                                                                        lcm_type=lcmt_viewer_draw, lcm=lcm))
+    dec = b.AddNamedSystem("pose_decoder", LcmPoseDecoder(cfg))
+    b.Connect(sub.get_output_port(), dec.GetInputPort("lcmt_viewer_draw"))
+    loc = b.AddNamedSystem("localisation", Localisation(pcfg.frames))
+    b.Connect(dec.GetOutputPort("X_OP"), loc.GetInputPort("X_OP"))
+    pipe.localisation = loc
+    pipe.lcm, pipe.pose_decoder = lcm, dec
+    return loc.GetOutputPort("X_MB")
 
 
 def _start_pose(pipe: Pipeline):

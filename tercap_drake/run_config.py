@@ -17,6 +17,7 @@ from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.perception.contact import ContactConfig, ContactSensorConfig
 from tercap_drake.perception.efsm import EfsmConfig
 from tercap_drake.perception.localisation import (
+    LcmPoseConfig,
     LegOdometryConfig,
     LocalisationConfig,
     TrackingCameraConfig,
@@ -26,7 +27,7 @@ from tercap_drake.perception.stiffness import StiffnessExtractorConfig
 from tercap_drake.planning.planner_system import PlannerSystemConfig
 from tercap_drake.robot.sim_robot import SimConfig
 
-LOCALISATION_SOURCES = ("camera", "odometry", "truth")
+LOCALISATION_SOURCES = ("camera", "lcm", "odometry", "truth")
 
 def _get(cfg, key: str):
     for part in key.split("."):
@@ -65,11 +66,14 @@ def check_values(cfg) -> None:
 class PerceptionConfig:
     """Perception stack (thesis 5.1-5.4). ``localisation``: ``camera`` is the tracked-camera frame
     chain of eq. 1 (in simulation the camera pose comes from the plant, with the noise and drift of
-    ``camera``), ``odometry`` the vision-denied leg odometry with the IMU orientation, ``truth`` the
-    simulator's pose (no localisation error at all)."""
+    ``camera``), ``lcm`` the same chain on a tracker's pose received over LCM (``lcm_pose``: motion
+    capture or a VIO camera on the robot), ``odometry`` the vision-denied leg odometry with the
+    IMU orientation (it cannot see sinkage), ``truth`` the simulator's pose (no localisation
+    error at all)."""
     localisation: str = "camera"
     frames: LocalisationConfig = dataclasses.field(default_factory=LocalisationConfig)
     camera: TrackingCameraConfig = dataclasses.field(default_factory=TrackingCameraConfig)
+    lcm_pose: LcmPoseConfig = dataclasses.field(default_factory=LcmPoseConfig)
     odometry: LegOdometryConfig = dataclasses.field(default_factory=LegOdometryConfig)
     observer: ObserverConfig = dataclasses.field(default_factory=ObserverConfig)
     contact: ContactConfig = dataclasses.field(default_factory=lambda: ContactConfig(

@@ -293,6 +293,19 @@ class Follower:
     done: bool = True
 
 
+def warm_up_kernels() -> float:
+    """Load the gait's and the kinematics' compiled kernels before a real-time clock starts
+    (``tercap_drake.robot.daisy.warm_up_kernels``); returns the seconds it took."""
+    import time
+    t0 = time.perf_counter()
+    d.warm_up_kernels()
+    gait = TripodGait(GaitConfig())
+    plan = gait.plan(0, d.nominal_foot_positions(), np.array([0.01, 0.0, 0.0]), 0.0)
+    p, dp = gait.feet(plan, 0.5)
+    gait.joints(p, dp)
+    return time.perf_counter() - t0
+
+
 def planar_pose(X_MB: RigidTransform) -> tuple[float, float, float]:
     p = X_MB.translation()
     R = X_MB.rotation().matrix()

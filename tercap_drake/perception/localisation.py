@@ -61,6 +61,45 @@ class LocalisationConfig:
 
 
 @dataclasses.dataclass
+class LcmPoseConfig:
+    """An external pose for eq. 1 over LCM (``perception.localisation: lcm``): a tracker (motion
+    capture, a VIO camera) publishes the camera's pose in its odometry frame, X_OP, on ``channel``
+    as a ``drake.lcmt_viewer_draw`` message holding one link (``link``: position x y z [m] and
+    quaternion w x y z). ``url``: the LCM network (``udpm://239.255.76.67:7667?ttl=0`` is LCM's
+    default multicast; ``memq://`` stays in this process, for tests and software in the loop).
+    A pose older than ``max_age_s`` (wall clock) is stale: X_MB holds the last pose and the run's
+    ``pose_stale_s`` metric counts the time."""
+    url: str = "udpm://239.255.76.67:7667?ttl=0"
+    channel: str = "TERCAP_POSE"
+    link: str = "camera"
+    max_age_s: float = field(0.1, rule="positive")
+
+
+def pose_message(X_OP: RigidTransform, utime_us: int, link: str = "camera"):
+    """The lcmt_viewer_draw a tracker publishes for X_OP (what :class:`LcmPoseDecoder` reads)."""
+    from drake import lcmt_viewer_draw
+    msg = lcmt_viewer_draw()
+    msg.timestamp = int(utime_us)
+    msg.num_links = 1
+    msg.link_name = [link]
+    msg.robot_num = [0]
+    msg.position = [list(map(float, X_OP.translation()))]
+    msg.quaternion = [list(map(float, X_OP.rotation().ToQuaternion().wxyz()))]
+    return msg
+
+
+def pose_from_message(msg, link: str = "camera") -> RigidTransform | None:
+    """X_OP from a lcmt_viewer_draw (None if it does not carry ``link`` or is not finite)."""
+    if link not in msg.link_name:
+        return None
+    i = list(msg.link_name).index(link)
+    p, q = np.asarray(msg.position[i], float), np.asarray(msg.quaternion[i], float)
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5):
+        return None
+    return RigidTransform(Quaternion(q / np.linalg.norm(q)), p)
+
+
+@dataclasses.dataclass
 class TrackingCameraConfig:
     """Simulated T265. Noise defaults to zero (an ideal camera); std values are per sample,
     drift values are random-walk intensities (m/sqrt(s), rad/sqrt(s)); rpy order roll, pitch, yaw."""
@@ -211,6 +250,38 @@ class Localisation(LeafSystem):
     def CalcX_MB(self, context, output):
         X_OP = self.get_input_port(0).Eval(context)
         output.set_value(compose_map_pose(self.X_MO, X_OP, self.X_PB))
+
+
+class LcmPoseDecoder(LeafSystem):
+    """The tracker's message (abstract ``lcmt_viewer_draw``, from Drake's LcmSubscriberSystem) ->
+    ``X_OP`` (RigidTransform): the last good pose is held; before the first one, identity."""
+
+    def __init__(self, config: LcmPoseConfig = LcmPoseConfig()):
+        super().__init__()
+        from drake import lcmt_viewer_draw
+        self.config = config
+        self._msg = self.DeclareAbstractInputPort("lcmt_viewer_draw", AbstractValue.Make(lcmt_viewer_draw()))
+        self._X = self.DeclareAbstractState(AbstractValue.Make(RigidTransform()))
+        self._last = self.DeclareDiscreteState(2)  # [message timestamp, poses received]
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / 250.0, 0.0, self._update)
+        _transform_output(self, "X_OP", self.CalcX_OP, {self.abstract_state_ticket(self._X)})
+
+    def _update(self, context, state):
+        msg = self._msg.Eval(context)
+        last = context.get_discrete_state(self._last).value()
+        if msg.timestamp == last[0] and last[1] > 0:
+            return
+        X = pose_from_message(msg, self.config.link)
+        if X is None:
+            return
+        state.get_mutable_abstract_state(self._X).set_value(X)
+        state.get_mutable_discrete_state(self._last).set_value([msg.timestamp, last[1] + 1])
+
+    def poses_received(self, context) -> int:
+        return int(context.get_discrete_state(self._last).value()[1])
+
+    def CalcX_OP(self, context, output):
+        output.set_value(context.get_abstract_state(self._X).get_value())
 
 
 class TrackingCameraSim(LeafSystem):

@@ -397,3 +397,17 @@ def gravity_torques_all(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
     """
     return _k.gravity_torques(_q18(q), np.asarray(g_B, float), MOUNT_ANGLES, MOUNT_RADII, SIDES,
                               LINK_LENGTHS[0], SHOULDER_HEIGHT, _BODY_MASS, _BODY_COM)
+
+
+def warm_up_kernels() -> float:
+    """Load the compiled kernels (first call: ~0.25 s, from numba's cache) and return the seconds
+    it took. Real-time loops call this before their clock starts: a first call inside the 250 Hz
+    loop would hold it longer than a command's lifetime."""
+    import time
+    t0 = time.perf_counter()
+    q = nominal_joint_positions()
+    J = foot_jacobians_all(q)
+    inverse_kinematics_clamped(foot_positions_all(q))
+    rhs = np.ascontiguousarray(gravity_torques_all(q, np.array([0.0, 0.0, -9.81])))
+    _k.foot_forces(J, rhs, 1e-9)
+    return time.perf_counter() - t0

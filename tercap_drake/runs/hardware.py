@@ -25,10 +25,24 @@ def run_hardware(group, scenario, config, *, path=None, planner: bool = False, d
         robot = run.pipe.robot
         return robot.status(robot.GetMyContextFromRoot(run.simulator.get_context()))["faulted"]
 
+    def add_tracker(pipe):  # software in the loop: the stand-in's pose is the tracker's
+        if sil is not None and pipe.lcm is not None:
+            from tercap_drake.hardware_interface.sil import AddSilTracker
+            AddSilTracker(pipe, sil, config.perception)
+
+    def finished(run) -> bool:
+        if faulted(run):
+            return True
+        if run.pipe.planner is None:
+            return False
+        status = run.eval(run.pipe.planner, "planner_status")
+        progress_ = run.eval(run.pipe.gait, "path_progress")
+        return status[2] > 0.5 and progress_[0] == status[1] and progress_[2] > 0.5
+
     spec = RunSpec("hardware", config, scenario, robot="hardware", group=group, path=path, planner=planner,
-                   duration=duration, stop_when_done=False, stop=faulted, out_dir=out_dir, meshcat=meshcat,
+                   duration=duration, stop_when_done=False, stop=finished, out_dir=out_dir, meshcat=meshcat,
                    realtime_rate=1.0, log_path=pathlib.Path(out_dir) / "run_log.jsonl" if out_dir else None,
-                   clock=clock)
+                   clock=clock, add_systems=add_tracker)
     run = Run(spec)  # (refused starts are written to the run log by Run)
     robot = run.pipe.robot
     if run.writer is not None:
@@ -46,7 +60,8 @@ def run_hardware(group, scenario, config, *, path=None, planner: bool = False, d
         run.close()
         raise
     tm = run.timing
-    reason = tm.get("signal") or ("fault" if faulted(run) else "error" if tm.get("error") else "end of run")
+    reason = tm.get("signal") or ("fault" if faulted(run) else "error" if tm.get("error") else
+                                  "budget walked" if planner and finished(run) else "end of run")
     robot.hold_now(reason, run.time)
     status = robot.status(robot.GetMyContextFromRoot(run.simulator.get_context()))
     base = run.base_metrics()

@@ -126,6 +126,8 @@ class Run:
             from tercap_drake.hardware_interface.run_log import RunLogWriter
             self.writer = RunLogWriter(spec.log_path, source=spec.robot, rate_hz=pcfg.efsm.rate_hz,
                                        scenario=getattr(spec.scenario, "name", ""), config=dataclasses.asdict(cfg))
+        from tercap_drake.locomotion.gait import warm_up_kernels
+        warm_up_kernels()  # ~0.3 s once: never inside a real-time loop's first command period
         try:
             self._build(spec, meshcat)
         except BaseException as e:
