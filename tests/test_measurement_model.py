@@ -42,13 +42,17 @@ def test_rho_drawn_from_ground_truth():
     assert (rho["soft"] <= 1.0).all()
     assert np.mean(rho["soft"] >= 1.0) == pytest.approx(stats.norm.sf(1.0, c.soft_mean, c.soft_std), abs=0.04)
     assert np.mean(rho["soft"] < 0.5) < 0.01 + c.false_stiff_prob
-    # a plate under the mattress reads the buried normal (clipped), a plank 0 (the extractor's clip)
-    pm, ps = clipped(c.buried_mean, c.buried_std)
-    assert rho["plate"].mean() == pytest.approx(pm, abs=0.01) and rho["plate"].std() == pytest.approx(ps, abs=0.01)
-    assert rho["plate"].mean() < 0.5
-    assert (rho["plank"] == 0.0).all()
+    # a plate under the mattress reads the buried normal, a plank the rigid one (both clipped
+    # at 0 like the extractor's scores: the fitted means are 0)
+    for where, (mu, sd) in (("plate", (c.buried_mean, c.buried_std)), ("plank", (c.stiff_mean, c.stiff_std))):
+        pm, ps = clipped(mu, sd)
+        assert rho[where].mean() == pytest.approx(pm, abs=0.01) and rho[where].std() == pytest.approx(ps, abs=0.01)
+        assert rho[where].max() < 0.5 and rho[where].min() >= 0.0
+    if c.stiff_mean <= 0.0:  # a clipped normal at 0: at least half the plank readings are exactly 0
+        assert np.mean(rho["plank"] == 0.0) >= 0.45
     # a foot on an edge is carried by the stiff side: it reads stiff, not an average
-    assert np.mean(rho["edge"] == 0.0) == 1.0
+    assert c.edge_full <= 0.5 and np.mean(rho["edge"] < 0.5) == 1.0
+    assert rho["edge"].mean() == pytest.approx(clipped(c.stiff_mean, c.stiff_std)[0], abs=0.01)
     f_rim = model.stiff_fraction(rim[:1])[0]
     assert 0 < f_rim < c.edge_full
     assert np.mean(rho["rim"] < 0.5) == pytest.approx(f_rim / c.edge_full, abs=0.04)

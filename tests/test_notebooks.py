@@ -1,29 +1,49 @@
-"""Every notebook runs top to bottom in its short mode (issue: notebooks)."""
+"""The experiment notebooks: each jupytext script (``notebooks/0*.py``, the source) and its executed
+``.ipynb`` hold the same cells, and every script runs top to bottom in its short mode."""
 
 import pathlib
 
+import jupytext
 import nbformat
 import pytest
 from nbclient import NotebookClient
 
-NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parents[1] / "notebooks").glob("0*.ipynb"))
+HERE = pathlib.Path(__file__).resolve().parents[1] / "notebooks"
+NAMES = ["01_static_contact", "02_dynamic_contact", "03_stiffness_scale", "04_gp_map", "05_informative_planning"]
 
 
-def test_all_five_notebooks_exist():
-    assert [p.stem for p in NOTEBOOKS] == ["01_static_contact", "02_dynamic_contact", "03_stiffness_scale",
-                                          "04_gp_map", "05_informative_planning"]
+def _cells(nb):
+    return [(c.cell_type, c.source.strip()) for c in nb.cells]
+
+
+def test_all_five_notebooks_exist_as_script_and_notebook():
+    assert sorted(p.stem for p in HERE.glob("0*.py")) == NAMES
+    assert sorted(p.stem for p in HERE.glob("0*.ipynb")) == NAMES
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_script_and_notebook_are_in_sync(name):
+    """python notebooks/run_notebooks.py NAME rewrites the .ipynb from the script; an edit to
+    either alone fails here."""
+    script = jupytext.read(HERE / f"{name}.py")
+    executed = nbformat.read(HERE / f"{name}.ipynb", as_version=4)
+    assert _cells(script) == _cells(executed), (
+        f"notebooks/{name}.py and .ipynb differ: run `python notebooks/run_notebooks.py {name}`")
+    code = [c for c in executed.cells if c.cell_type == "code"]
+    assert all(c.get("execution_count") for c in code), f"notebooks/{name}.ipynb is not executed"
+    errors = [o for c in code for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    assert not errors, f"notebooks/{name}.ipynb holds an error output"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs_in_short_mode(path, tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", NAMES)
+def test_notebook_runs_in_short_mode(name, tmp_path, monkeypatch):
     monkeypatch.setenv("TERCAP_NOTEBOOK_SHORT", "1")
     monkeypatch.setenv("TERCAP_FIGURE_DIR", str(tmp_path / "figures"))
     monkeypatch.setenv("TERCAP_NOTEBOOK_RUNS", str(tmp_path / "runs"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    nb = jupytext.read(HERE / f"{name}.py")
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(HERE)}}).execute()
     figures = list((tmp_path / "figures").glob("*.png"))
     assert figures, "the notebook saved no figure"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]

@@ -51,19 +51,19 @@ from tercap_drake.robot import scenario as scn
 @dataclasses.dataclass
 class MeasurementModelConfig:
     """Foothold noise model. Defaults: :func:`fit_noise` on ``notebooks/data`` (the two physics
-    lawnmowers with the current gait and extractor, 1125 footfalls after the start-up;
-    tests/test_measurement_model.py checks they still agree)."""
-    reject_prob: float = 0.08        # footfalls on soft ground the extractor rejects (1003)
-    stiff_reject_prob: float = 0.0   # the same with the whole foot disk on stiff truth (86)
-    edge_reject_prob: float = 0.14   # the same straddling a stiff edge (36)
+    lawnmowers with the current gait, contact meshes and extractor, 1136 footfalls after the
+    start-up; tests/test_measurement_model.py checks they still agree)."""
+    reject_prob: float = 0.1         # footfalls on soft ground the extractor rejects (1015)
+    stiff_reject_prob: float = 0.0   # the same with the whole foot disk on stiff truth (87)
+    edge_reject_prob: float = 0.18   # the same straddling a stiff edge (34)
     soft_mean: float = 1.0           # rho on the majority mattress, before clipping at 1
-    soft_std: float = 0.16           # (censored-normal fit: 48% of the readings clip at 1)
-    false_stiff_prob: float = 0.0    # soft readings below 0.5 away from stiff ground (0 of 924)
-    stiff_mean: float = 0.0          # rho on a rigid surface (all 75 readings on planks: 0)
-    stiff_std: float = 0.0
-    buried_mean: float = 0.05        # rho over a buried plate (11 readings: ten 0, one 0.58)
-    buried_std: float = 0.17
-    edge_full: float = 0.22          # stiff disk fraction from which the foot always reads stiff
+    soft_std: float = 0.15           # (censored-normal fit: 48% of the readings clip at 1)
+    false_stiff_prob: float = 0.002  # soft readings below 0.5 away from stiff ground (2 of 914)
+    stiff_mean: float = 0.0          # rho on a rigid surface (76 readings on planks: 75 are 0, one 0.10)
+    stiff_std: float = 0.01
+    buried_mean: float = 0.0         # rho over a buried plate (all 11 readings: 0)
+    buried_std: float = 0.0
+    edge_full: float = 0.32          # stiff disk fraction from which the foot always reads stiff
     foot_radius: float = 0.025       # [m] disk whose stiff fraction is f
     disk_points: int = 3             # rings of the disk sampling (1 + 3 k (k + 1) points)
 
