@@ -29,6 +29,7 @@ same numbers at the same ticks.
 import dataclasses
 import datetime
 import json
+import math
 import pathlib
 from typing import Any
 
@@ -166,7 +167,8 @@ class RunLogger(LeafSystem):
 @dataclasses.dataclass
 class RunLog:
     """A run log read back: arrays with one row per sample (``X_MB``: N x 4 x 4, NaN rows
-    where a sample had none; None if no sample had one)."""
+    where a sample had none; None if no sample had one). ``skipped``: bad lines left out by
+    ``read_run_log(..., repair=True)``, by reason (``skipped_by``)."""
     header: dict
     t: np.ndarray
     q: np.ndarray
@@ -176,38 +178,124 @@ class RunLog:
     X_MB: np.ndarray | None
     events: list[dict]
     truncated: bool
+    skipped: int = 0
+    skipped_by: dict = dataclasses.field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
 
 
-def read_run_log(path) -> RunLog:
-    """Read a run log; a last line cut short (crash, Ctrl-C) is dropped and flagged."""
+#: [s] the longest step between two samples' ``t`` (and from 0 to the first): a longer jump is a
+#: corrupted timestamp (a 1e9 would make a replay run for 30 years), not a pause of the robot.
+MAX_TIME_STEP = 1.0
+
+
+class BadRunLog(ValueError):
+    """A run log that cannot be replayed as it is: the message names the file and line."""
+
+
+def _numbers(x, size):
+    """``x`` as a float array of ``size`` numbers, or the reason it is not."""
+    if not isinstance(x, list) or any(isinstance(e, bool) or not isinstance(e, (int, float)) for e in x):
+        return "not a list of numbers"
+    if len(x) != size:
+        return f"{len(x)} numbers, expected {size}"
+    return np.array(x, float)
+
+
+def check_sample(rec: dict, t_prev: float | None, *, allow_nonfinite: bool = False):
+    """``(reason, detail)`` if the sample record ``rec`` cannot be replayed after a sample at
+    ``t_prev`` (None: it is the first), else ``(None, arrays)``. Reasons: ``missing_field``,
+    ``bad_shape``, ``bad_time``, ``out_of_order`` (t not after the previous sample's: also a
+    duplicate), ``time_jump`` (more than MAX_TIME_STEP after it), ``non_finite``."""
+    t = rec.get("t")
+    missing = [k for k in ("t", *FIELDS) if k not in rec]
+    if missing:
+        return "missing_field", f"no {', '.join(missing)}"
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+        return "bad_time", f"t = {t!r} is not a finite time >= 0"
+    if t_prev is not None and not t > t_prev:
+        return "out_of_order", f"t = {t!r} is not after the previous sample's {t_prev!r}"
+    if t - (0.0 if t_prev is None else t_prev) > MAX_TIME_STEP:
+        return "time_jump", (f"t = {t!r} jumps more than {MAX_TIME_STEP:g} s after "
+                             f"{'the start' if t_prev is None else repr(t_prev)}")
+    arrays = {}
+    for name, size in {**FIELDS, **({"X_MB": X_MB_SIZE} if "X_MB" in rec else {})}.items():
+        a = _numbers(rec[name], size)
+        if isinstance(a, str):
+            return "bad_shape", f"{name}: {a}"
+        if not allow_nonfinite and not np.all(np.isfinite(a)):
+            return "non_finite", f"{name} holds NaN or infinity"
+        arrays[name] = a
+    return None, arrays
+
+
+def read_run_log(path, *, repair: bool = False, allow_nonfinite: bool = False) -> RunLog:
+    """Read a run log; a last line cut short (crash, Ctrl-C) is dropped and flagged.
+
+    Every sample is checked (:func:`check_sample`): the fields and their sizes, a finite ``t``
+    after the previous sample's (strictly increasing, at most MAX_TIME_STEP later) and, unless
+    ``allow_nonfinite``, finite values. A bad line raises :class:`BadRunLog` naming the file
+    and line; with ``repair`` bad lines (samples, and lines that are not JSON objects) are
+    left out and counted in ``skipped`` / ``skipped_by``. The header must be good either way."""
     path = pathlib.Path(path)
-    lines = path.read_text(encoding="utf-8").split("\n")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        if not repair:
+            raise BadRunLog(f"{path}: not UTF-8 text (byte {e.start})") from None
+        text = path.read_bytes().decode("utf-8", errors="replace")  # the damaged lines fail below
+    lines = text.split("\n")
     if lines[-1] == "":
         lines.pop()
-    records, truncated = [], False
+    header, truncated = None, False
+    samples, events, t_prev = [], [], None
+    skipped_by: dict[str, int] = {}
+
+    def bad(i, reason, detail):
+        if header is None or not repair:
+            hint = " (tercap replay --repair leaves bad samples out)" if header is not None else ""
+            raise BadRunLog(f"{path}:{i + 1}: {detail}{hint}")
+        skipped_by[reason] = skipped_by.get(reason, 0) + 1
+
     for i, line in enumerate(lines):
-        last = i == len(lines) - 1
         try:
             rec = json.loads(line)
-        except json.JSONDecodeError:
-            if last and i > 0:
+        except (json.JSONDecodeError, RecursionError):
+            if i == len(lines) - 1 and i > 0:
                 truncated = True
                 break
-            raise ValueError(f"{path}:{i + 1}: not a JSON line of a run log") from None
-        records.append(rec)
-    if not records or records[0].get("type") != "header" or records[0].get("format") != FORMAT:
-        raise ValueError(f"{path}: not a {FORMAT} file (no header line)")
-    header = records[0]
-    samples = [r for r in records[1:] if r.get("type") == "sample"]
-    events = [r for r in records[1:] if r.get("type") == "event"]
-    arrays = {name: np.array([r[name] for r in samples], float).reshape(len(samples), size)
+            if header is None:
+                break
+            bad(i, "not_json", "not a JSON line of a run log")
+            continue
+        if header is None:
+            if not isinstance(rec, dict) or rec.get("type") != "header" or rec.get("format") != FORMAT:
+                break
+            header = rec
+            continue
+        if not isinstance(rec, dict):
+            bad(i, "not_an_object", f"a JSON {type(rec).__name__}, not a record")
+            continue
+        kind = rec.get("type")
+        if kind == "sample":
+            reason, detail = check_sample(rec, t_prev, allow_nonfinite=allow_nonfinite)
+            if reason:
+                bad(i, reason, detail)
+                continue
+            t_prev = float(rec["t"])
+            samples.append({**detail, "t": t_prev})
+        elif kind == "event":
+            events.append(rec)
+        else:
+            bad(i, "unknown_type", f"type {kind!r} is neither sample nor event")
+    if header is None:
+        raise BadRunLog(f"{path}: not a {FORMAT} file (no header line)")
+    arrays = {name: np.array([s[name] for s in samples], float).reshape(len(samples), size)
               for name, size in FIELDS.items()}
     X_MB = None
-    if any("X_MB" in r for r in samples):
-        X_MB = np.array([X_MB_from_list(r["X_MB"]) if "X_MB" in r else np.full((4, 4), np.nan)
-                         for r in samples])
-    return RunLog(header=header, t=np.array([r["t"] for r in samples], float), X_MB=X_MB,
-                  events=events, truncated=truncated, **arrays)
+    if any("X_MB" in s for s in samples):
+        X_MB = np.array([X_MB_from_list(s["X_MB"]) if "X_MB" in s else np.full((4, 4), np.nan)
+                         for s in samples])
+    return RunLog(header=header, t=np.array([s["t"] for s in samples], float), X_MB=X_MB, events=events, truncated=truncated,
+                  skipped=sum(skipped_by.values()), skipped_by=skipped_by, **arrays)

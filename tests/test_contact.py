@@ -192,3 +192,23 @@ def test_contact_sensor_sim_needs_six_feet():
     _, plant, bodies = _drop_plant(False, False)
     with pytest.raises(ValueError):
         ContactSensorSim(plant, bodies[:5])
+
+
+def test_estimator_reads_non_finite_forces_as_unknown_contact():
+    """Issue 22: a NaN force read as 'no contact', so the EFSM saw the foot in the air and took
+    the stance resumed after a NaN burst for a landing. Now it is unknown (NaN), then recovers."""
+    est = ContactEstimator(ContactConfig())
+    ctx = est.CreateDefaultContext()
+    out = est.GetOutputPort("contact")
+    sim = Simulator(est, ctx)
+    period = 1.0 / est.config.rate_hz
+    for k, fz in enumerate(([50.0] * 6, [np.nan, 50, np.inf, 50, 50, 50], [50.0] * 6)):
+        est.GetInputPort("F_B").FixValue(ctx, _F_B(fz))
+        if k == 0:
+            sim.Initialize()
+        sim.AdvanceTo((k + 1) * period)
+        c = out.Eval(ctx)
+        if k == 1:
+            assert np.isnan(c[[0, 2]]).all() and c[[1, 3, 4, 5]].tolist() == [1.0] * 4
+        else:
+            assert c.tolist() == [1.0] * 6

@@ -268,3 +268,28 @@ def test_config_yaml_and_validation():
     assert c.rate_hz == 500.0 and EndEffectorStateMachine(c).CreateDefaultContext()
     with pytest.raises(ValueError):
         EndEffectorStateMachine(EfsmConfig(initial_phase="STAND"))
+
+
+def test_non_finite_feedback_spoils_the_open_sequence_and_the_resumed_stance():
+    """Issue 22: a NaN burst mid-stance ended the recording cleanly, and the stance resumed after
+    it started a new sequence that read rigid. Now the sequence across the burst carries a NaN and
+    the resumed one has no LND samples (Check 1 rejects both)."""
+    from tercap_drake.perception.efsm import LND, SWG, WAS
+    rec, phase = FootfallRecorder(), np.full(6, SWG)
+    p, F = np.zeros(18), np.zeros(18)
+    up, down = np.zeros(6), np.ones(6)
+    tri0 = np.array([1.0, 0, 0, 1, 1, 0])
+    phase, _ = efsm_tick(phase, rec, 0.0, up, p, F)          # seen in the air
+    phase, _ = efsm_tick(phase, rec, 0.004, tri0, p, F)      # tripod 0 lands
+    phase, _ = efsm_tick(phase, rec, 0.008, tri0, p, F)
+    assert phase[0] == WAS
+    nan = np.full(18, np.nan)
+    phase, out = efsm_tick(phase, rec, 0.012, up, nan, nan)  # NaN: no force, contact reads 0
+    assert [m.leg for m in out] == [0, 3, 4] and all(np.isnan(m.fz[-1]) for m in out)
+    phase, out = efsm_tick(phase, rec, 0.016, tri0, p, F)    # feedback back: the stance goes on
+    assert phase[0] == LND
+    for k in range(5):
+        phase, out = efsm_tick(phase, rec, 0.02 + 0.004 * k, tri0, p, F)
+    phase, out = efsm_tick(phase, rec, 0.04, down, p, F)
+    assert [m.leg for m in out] == [0, 3, 4] and all(not m.touchdown_observed for m in out)
+    assert all(LND not in m.phase for m in out)

@@ -35,3 +35,132 @@ def test_replay_refuses_a_bad_log(tmp_path):
     bad.write_text('{"type": "sample"}\n')
     assert tercap(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert tercap(["replay", str(tmp_path / "missing.jsonl")]) == 2
+
+
+# --------------------------------------------------------------------------- issue 22: bad logs
+import json  # noqa: E402
+
+from tercap_drake.cli.replay import config_from_log  # noqa: E402
+from tercap_drake.runs.replay import run_replay  # noqa: E402
+
+BURST = (1.50, 1.58)  # [s] 80 ms inside the first accepted stances (leg 0, 3, 4 touch down ~1.2 s)
+
+
+@pytest.fixture(scope="module")
+def walk_log(tmp_path_factory):
+    """A short recorded walk on the mattress (about 13 s on the CI machine): 12 accepted footfalls."""
+    d = tmp_path_factory.mktemp("walk")
+    assert tercap(["walk", "--path", "straight", "--length", "0.15", "--scenario", "mattress",
+                   "--out", str(d), "--log", str(d / "run.jsonl")]) == 0
+    return d / "run.jsonl"
+
+
+def log_lines(path):
+    return path.read_text().rstrip("\n").split("\n")
+
+
+def write_lines(path, lines):
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def with_nan_burst(lines, t0, t1, fields=("q", "tau")):
+    out = []
+    for line in lines:
+        r = json.loads(line)
+        if r.get("type") == "sample" and t0 <= r["t"] < t1:
+            for f in fields:
+                r[f] = [float("nan")] * len(r[f])
+            line = json.dumps(r)
+        out.append(line)
+    return out
+
+
+def accepted_spanning(result, t0, t1, after=0.02):
+    """Accepted footfalls recorded across [t0, t1], or starting within ``after`` of its end (a
+    stance resumed after the burst is not a landing: before the fix it read rigid)."""
+    seqs = {s.id: s for s in result.sequences}
+    return [m for m in result.measurements if m.accepted
+            and len(seqs[m.id].t) and seqs[m.id].t[0] <= t1 + after and seqs[m.id].t[-1] >= t0]
+
+
+def readings(result):
+    return {(m.leg, m.sequence, m.rho) for m in result.measurements if m.accepted}
+
+
+def test_an_out_of_order_log_is_refused_naming_the_line_and_repair_skips(walk_log, tmp_path, capsys):
+    lines = log_lines(walk_log)
+    lines[400], lines[401] = lines[401], lines[400]   # two samples swapped
+    lines.insert(600, lines[599])                      # one duplicated
+    bad = write_lines(tmp_path / "bad.jsonl", lines)
+    assert tercap(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{bad}:402:" in err and "not after" in err
+    assert not (tmp_path / "o" / "metrics.json").exists()
+    assert tercap(["replay", str(bad), "--repair", "--out", str(tmp_path / "r")]) == 0
+    assert "left out 2 bad samples" in capsys.readouterr().out
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["skipped_samples"] == 2 and m["skipped_by"] == {"out_of_order": 2}
+
+
+def test_a_reversed_log_is_refused_and_repair_leaves_almost_nothing(walk_log, tmp_path):
+    lines = log_lines(walk_log)
+    head, body = lines[:1], [ln for ln in lines[1:] if json.loads(ln)["type"] == "sample"]
+    rev = write_lines(tmp_path / "rev.jsonl", head + body[::-1])
+    assert tercap(["replay", str(rev), "--out", str(tmp_path / "o")]) == 2
+    assert tercap(["replay", str(rev), "--repair", "--out", str(tmp_path / "r")]) == 0
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["samples"] + m["skipped_samples"] == len(body) and m["samples"] <= 2 and m["accepted"] == 0
+
+
+@pytest.mark.parametrize("line, reason", [
+    ("12", "not_an_object"), ("[1, 2]", "not_an_object"), ('{"type": "sample", "q": []}', "missing_field"),
+    ("NUL", "not_json"), ('{"type": "sample", "t": 1e9, "q": Q, "v": Q, "tau": Q, "body_orientation": [1,0,0,0]}',
+                          "time_jump")])
+def test_bad_lines_are_refused_and_repaired(walk_log, tmp_path, capsys, line, reason):
+    lines = log_lines(walk_log)
+    q = json.dumps([0.0] * 18)
+    lines.insert(300, "\0" * 50 if line == "NUL" else line.replace("Q", q))
+    bad = write_lines(tmp_path / "bad.jsonl", lines)
+    assert tercap(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert f"{bad}:301:" in capsys.readouterr().err
+    assert tercap(["replay", str(bad), "--repair", "--out", str(tmp_path / "r")]) == 0
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["skipped_by"] == {reason: 1} and m["replayed_s"] < 10  # a 1e9 timestamp does not hang
+
+
+def test_a_final_1e9_timestamp_is_refused_without_hanging(walk_log, tmp_path):
+    lines = log_lines(walk_log)
+    r = json.loads(lines[-1])
+    r["t"] = 1e9
+    lines.append(json.dumps(r))
+    bad = write_lines(tmp_path / "late.jsonl", lines)
+    assert tercap(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert tercap(["replay", str(bad), "--repair", "--out", str(tmp_path / "r")]) == 0
+
+
+def test_replay_refuses_an_unknown_scenario(walk_log, tmp_path, capsys):
+    assert tercap(["replay", str(walk_log), "--scenario", "nosuch", "--out", str(tmp_path / "o")]) == 2
+    assert "nosuch: no such scenario" in capsys.readouterr().err
+
+
+def test_a_nan_burst_never_yields_an_accepted_footfall_across_it(walk_log, tmp_path):
+    """Issue 22: 80 ms of NaN joint data read as rigid footfalls. Kept in the log (perception
+    sees the NaN) and left out by --repair (perception sees a gap): no accepted footfall spans it."""
+    lines = log_lines(walk_log)
+    clean = run_replay(read_run_log(walk_log), config_from_log(read_run_log(walk_log).header))
+    assert len(accepted_spanning(clean, *BURST)) == 3  # the burst falls in three accepted stances
+    burst = write_lines(tmp_path / "nan.jsonl", with_nan_burst(lines, *BURST))
+    log = read_run_log(burst, allow_nonfinite=True)
+    res = run_replay(log, config_from_log(log.header))
+    assert accepted_spanning(res, *BURST) == []
+    assert {(leg, rho) for leg, _, rho in readings(res)} <= {(leg, rho) for leg, _, rho in readings(clean)}
+    assert res.metrics["nonfinite_feedback_samples"] == 20
+    assert res.metrics["accepted"] >= clean.metrics["accepted"] - 6  # the rest of the walk still counts
+    assert tercap(["replay", str(burst), "--out", str(tmp_path / "o")]) == 2  # refused by default
+    log = read_run_log(burst, repair=True)
+    assert log.skipped_by == {"non_finite": 20}
+    res = run_replay(log, config_from_log(log.header), out_dir=tmp_path / "r")
+    assert accepted_spanning(res, *BURST) == []
+    assert {(leg, rho) for leg, _, rho in readings(res)} <= {(leg, rho) for leg, _, rho in readings(clean)}
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["nonfinite_feedback_samples"] >= 19

@@ -40,7 +40,7 @@ def test_samples_and_events_read_back_exactly(tmp_path):
         for k, s in enumerate(samples):
             w.write_sample(k * DT, *s, X_MB=X if k % 2 else None)
         w.write_event(0.5, "fault", {"kind": "stale_feedback", "x": np.float64(1 / 3)})
-    log = read_run_log(path)
+    log = read_run_log(path, allow_nonfinite=True)  # the format keeps NaN; replay refuses it by default
     assert len(log) == 20 and not log.truncated
     assert np.array_equal(bits(log.t), bits([k * DT for k in range(20)]))
     for i, name in enumerate(FIELDS):
@@ -62,7 +62,7 @@ def test_any_float64_survives(tmp_path_factory, q):
     path = tmp_path_factory.mktemp("h") / "run.jsonl"
     with RunLogWriter(path, source="hardware", rate_hz=250.0) as w:
         w.write_sample(0.1, q, np.zeros(N), np.zeros(N), [1.0, 0, 0, 0])
-    assert np.array_equal(bits(read_run_log(path).q[0]), bits(q))
+    assert np.array_equal(bits(read_run_log(path, allow_nonfinite=True).q[0]), bits(q))
 
 
 def test_truncated_last_line_is_dropped_and_flagged(tmp_path):

@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
                         help="set one configuration key, after the log's or --config's (repeatable)")
     parser.add_argument("--scenario", default=None,
                         help="scenario for the map grid and ground truth (default: the log's, if built in)")
+    parser.add_argument("--repair", action="store_true",
+                        help="leave bad samples out (out of order, duplicated, non-finite, missing fields, "
+                             "lines that are not records) and say how many, instead of refusing the log")
 
 
 # Keys older logs recorded that are derived now, not set (the extractor's Check 2 timing).
@@ -49,22 +52,29 @@ def run(args) -> int:
     path = pathlib.Path(args.log)
     if not path.is_file():
         raise ConfigError(f"{path}: no such run log")
+    scenario = scn.load_scenario(args.scenario) if args.scenario else None  # a bad --scenario: exit 2 first
     try:
-        log = read_run_log(path)
-    except ValueError as e:
+        log = read_run_log(path, repair=args.repair)
+    except (ValueError, OSError) as e:
         raise ConfigError(str(e)) from None
+    if len(log) == 0:
+        raise ConfigError(f"{path}: no sample to replay" + (f" ({log.skipped} bad samples left out)" if log.skipped else ""))
     if log.X_MB is None:
         raise ConfigError(f"{path}: the log has no X_MB samples, so foot positions cannot be put in the map frame")
     from tercap_drake.config import parse_assignment
     overrides = [(*parse_assignment(text), "--set") for text in args.overrides]
     config = load_run_config(args.config, overrides) if args.config else config_from_log(log.header, overrides)
-    name = args.scenario or log.header.get("scenario") or ""
-    scenario = scn.load_scenario(name) if name and (name in scn.available_scenarios() or pathlib.Path(name).is_file()) else None
+    name = log.header.get("scenario") or ""
+    if scenario is None and isinstance(name, str) and name in scn.available_scenarios():
+        scenario = scn.load_scenario(name)
     out = common.make_out_dir(args.out)
+    if log.skipped:
+        print(f"{path}: left out {log.skipped} bad samples ("
+              + ", ".join(f"{k} {n}" for k, n in sorted(log.skipped_by.items())) + ")")
     result = run_replay(log, config, scenario, out_dir=out, log_name=path.name)
     m = result.metrics
     print(f"replayed {len(log)} samples ({m['replayed_s']:.1f} s) from {path}: {m['footfalls']} footfalls, "
           f"{m['accepted']} accepted, map of {m['map_observations']} observations")
     for f in ("footfalls.csv", "map.npz", "map.png", "metrics.json"):
         print(f"  {out / f}")
-    return 0
+    return common.run_status(result)

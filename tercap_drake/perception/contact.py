@@ -103,6 +103,14 @@ def estimate_contact(config: ContactConfig, signal, previous=None) -> np.ndarray
     return contact_from_sensor(signal, config.r_c)
 
 
+def unknown_legs(config: ContactConfig, signal) -> np.ndarray:
+    """Legs whose signal (F_B's normal force, or the sensor reading) is NaN or infinite: their
+    contact is unknown, not 0 (the estimator outputs NaN for them)."""
+    if config.mode == "grf":
+        return ~np.isfinite(np.asarray(signal, float).reshape(NUM_LEGS, 3)[:, 2])
+    return ~np.isfinite(np.asarray(signal, float))
+
+
 def release_after(c_raw, previous, misses, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Debounce the end of contact: a foot that was in contact (``previous``) stays so until
     ``n`` consecutive raw samples say otherwise. ``misses`` counts them per leg; returns
@@ -176,7 +184,10 @@ class ContactEstimator(LeafSystem):
         c = estimate_contact(self.config, self._u.Eval(context), previous)
         c, misses = release_after(c, previous, context.get_discrete_state(self._misses).value(),
                                   int(self.config.release_samples))
-        state.get_mutable_discrete_state(self._xd).SetFromVector(c.astype(float))
+        unknown = unknown_legs(self.config, self._u.Eval(context))
+        # Non-finite feedback: contact unknown (NaN). The EFSM reads it as no contact, but not as
+        # the foot seen in the air, so a stance resumed after the burst is no landing.
+        state.get_mutable_discrete_state(self._xd).SetFromVector(np.where(unknown, np.nan, c.astype(float)))
         state.get_mutable_discrete_state(self._misses).SetFromVector(misses.astype(float))
 
 

@@ -39,6 +39,15 @@ Recovery edges (thesis 5.3.7: the machine must right itself within the next cycl
   and Check 1 (both LND and WAS present) rejects it. Should the foot be seen in the air first
   (SWG with B[i] = 0), the next landing is a real one and is recorded normally.
 
+Missing feedback: a tick whose foot position or force of leg i is not finite (NaN or infinite
+joint data, a gap in a replayed log) is no measurement. The open recording of that leg gets the
+non-finite sample (before the step, so a recording the burst ends carries it too), which the
+stiffness extractor rejects (``non_finite_samples``), and the leg's next touch-down counts as
+unseen until a finite tick sees the foot in the air (a contact input of NaN, which the contact
+estimator gives for non-finite forces, is not "in the air"; so a stance that resumes after the burst
+is not passed off as a landing: no LND samples, Check 1 rejects it). No footfall is ever
+accepted across non-finite feedback. The system counts such ticks (``nonfinite_ticks``).
+
 Why nothing is stuck: SWG leaves on any contact; LND and WAS leave whenever the foot lifts; TKO
 leaves when the foot lifts or when the other tripod is in the air. In a clean alternating
 pattern every leg therefore sees, within one gait cycle, a single-support period of its own
@@ -206,6 +215,14 @@ class FootfallRecorder:
         else:
             self._head[leg] = _Node(t, z, fz, phase, h, h.n + 1)
 
+    def spoil(self, leg: int, t: float, phase: int) -> None:
+        """Non-finite feedback at ``t``: the open recording gets a NaN sample (whatever its
+        phase) and the next touch-down counts as unseen."""
+        if self._open[leg]:
+            h = self._head[leg]
+            self._head[leg] = _Node(float(t), np.nan, np.nan, int(phase), h, 1 if h is None else h.n + 1)
+        self._unseen[leg] = True
+
     def finish(self, leg: int, ended_by: str = "TKO"):
         """Close the leg's recording; returns its FootfallSequence (next id) or None if none was open."""
         if not self._open[leg]:
@@ -230,32 +247,45 @@ class FootfallRecorder:
 def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
               opposite=_OPPOSITE):
     """Step the phases and record: returns ``(new_phase, finished sequences)``; mutates
-    ``recorder``. ``p_MF`` and ``F_B`` are 18-vectors (6x3 leg-major)."""
+    ``recorder``. ``p_MF`` and ``F_B`` are 18-vectors (6x3 leg-major); a leg whose values are
+    not finite is missing feedback (module docstring)."""
+    bad = nonfinite_legs(p_MF, F_B)
+    for i in bad:
+        recorder.spoil(i, t, int(phase[i]))
     new, landed, ended, missed = efsm_step(phase, contact, opposite)
     finished = [m for m in (recorder.finish(i, "TKO" if new[i] == TKO else "lift_off") for i in ended)
                 if m is not None]
     for i in range(NUM_LEGS):
         if i in missed:
             recorder.mark_unseen_touchdown(i)
-        elif new[i] == SWG and not contact[i] > 0.5:  # seen in the air: the next landing is real
+        elif new[i] == SWG and contact[i] <= 0.5 and i not in bad:  # seen in the air (NaN: unknown): the next landing is real
             recorder.mark_unseen_touchdown(i, False)
     for i in landed:
         recorder.start(i, p_MF[3 * i:3 * i + 3])
+        if i in bad:
+            recorder.spoil(i, t, LND)
     for i in range(NUM_LEGS):
         if new[i] == LND or new[i] == WAS:
             recorder.append(i, float(t), float(p_MF[3 * i + 2]), float(F_B[3 * i + 2]), int(new[i]))
     return new, finished
 
 
-class _Memory:
-    """The EFSM's abstract state: the recorder and the outbox (an immutable tuple)."""
-    __slots__ = ("recorder", "outbox")
+def nonfinite_legs(p_MF, F_B) -> tuple:
+    """The legs whose foot position or force holds a NaN or an infinity."""
+    ok = np.isfinite(np.reshape(p_MF, (NUM_LEGS, 3))).all(axis=1) & np.isfinite(np.reshape(F_B, (NUM_LEGS, 3))).all(axis=1)
+    return tuple(int(i) for i in np.flatnonzero(~ok))
 
-    def __init__(self, recorder, outbox=()):
-        self.recorder, self.outbox = recorder, outbox
+
+class _Memory:
+    """The EFSM's abstract state: the recorder, the outbox (an immutable tuple) and the number
+    of ticks with non-finite feedback."""
+    __slots__ = ("recorder", "outbox", "nonfinite")
+
+    def __init__(self, recorder, outbox=(), nonfinite=0):
+        self.recorder, self.outbox, self.nonfinite = recorder, outbox, nonfinite
 
     def __deepcopy__(self, memo):
-        return _Memory(self.recorder.__deepcopy__(memo), self.outbox)
+        return _Memory(self.recorder.__deepcopy__(memo), self.outbox, self.nonfinite)
 
 
 class EndEffectorStateMachine(LeafSystem):
@@ -287,13 +317,18 @@ class EndEffectorStateMachine(LeafSystem):
     def _update(self, context, state):
         memory = context.get_abstract_state(self._memory).get_value()
         recorder = memory.recorder.__deepcopy__(None)
+        p_MF, F_B = self._p_MF.Eval(context), self._F_B.Eval(context)
         phase, finished = efsm_tick(
             context.get_discrete_state(self._phase).value(), recorder, context.get_time(),
-            self._contact.Eval(context), self._p_MF.Eval(context), self._F_B.Eval(context),
-            self._opposite)
+            self._contact.Eval(context), p_MF, F_B, self._opposite)
         outbox = push_outbox(memory.outbox, finished, self.config.outbox_length) if finished else memory.outbox
+        nonfinite = memory.nonfinite + (not (np.all(np.isfinite(p_MF)) and np.all(np.isfinite(F_B))))
         state.get_mutable_discrete_state(self._phase).SetFromVector(phase.astype(float))
-        state.get_mutable_abstract_state(self._memory).set_value(_Memory(recorder, outbox))
+        state.get_mutable_abstract_state(self._memory).set_value(_Memory(recorder, outbox, nonfinite))
+
+    def nonfinite_ticks(self, context) -> int:
+        """Ticks so far whose foot positions or forces held a NaN or an infinity."""
+        return int(context.get_abstract_state(self._memory).get_value().nonfinite)
 
     def CalcFootfallSequences(self, context, output):
         output.set_value(context.get_abstract_state(self._memory).get_value().outbox)

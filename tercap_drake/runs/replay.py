@@ -19,8 +19,10 @@ def run_replay(log, config, scenario=None, *, out_dir=None, progress=None, log_n
     smap = run.stiffness_map()
     base = run.base_metrics()
     metrics = {"log": log_name, "source": log.header.get("source"), "scenario": getattr(scenario, "name", ""),
-               "samples": len(log), "log_truncated": log.truncated, "replayed_s": float(log.t[-1]),
-               **{k: base[k] for k in ("wall_time_s", "interrupted", "error", "footfalls", "accepted", "rejected_by")},
+               "samples": len(log), "log_truncated": log.truncated,
+               "skipped_samples": int(log.skipped), "skipped_by": dict(log.skipped_by), "replayed_s": float(log.t[-1]),
+               **{k: base[k] for k in ("wall_time_s", "interrupted", "error", "footfalls", "accepted", "rejected_by",
+                                        "nonfinite_feedback_samples", "signal") if k in base},
                "map_observations": int(smap.n_obs)}
     return run.finish(metrics, map_title=f"tercap replay {log_name}",
                       footfalls_title=f"Replayed footfalls ({log_name})")

@@ -281,6 +281,9 @@ class Run:
             m["signal"] = tm["signal"]
         if self.footfall_log is not None:
             m.update(self.footfall_log.summary(after=spec.config.gait.start_delay))
+        if self.pipe.efsm is not None:  # perception ticks that had no finite feedback (no footfall across them)
+            efsm = self.pipe.efsm
+            m["nonfinite_feedback_samples"] = efsm.nonfinite_ticks(efsm.GetMyContextFromRoot(self.simulator.get_context()))
         if self.recorder.samples and spec.robot == "sim":
             m.update(self.recorder.localisation_error())
         if spec.robot == "sim":
