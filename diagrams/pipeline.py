@@ -120,10 +120,8 @@ class Pipeline:
             return None
         self.visualizer.StopRecording()
         self.visualizer.PublishRecording()
-        path = pathlib.Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.meshcat.StaticHtml())
-        return path
+        from tercap_drake.runs.records import write_text
+        return write_text(pathlib.Path(path), self.meshcat.StaticHtml())
 
 
 # --------------------------------------------------------------------------- robot block

@@ -38,7 +38,9 @@ def test_replay_refuses_a_bad_log(tmp_path):
 
 
 # --------------------------------------------------------------------------- issue 22: bad logs
+import errno  # noqa: E402
 import json  # noqa: E402
+import os  # noqa: E402
 
 from tercap_drake.cli.replay import config_from_log  # noqa: E402
 from tercap_drake.runs.replay import run_replay  # noqa: E402
@@ -164,3 +166,24 @@ def test_a_nan_burst_never_yields_an_accepted_footfall_across_it(walk_log, tmp_p
     assert accepted_spanning(res, *BURST) == []
     assert {(leg, rho) for leg, _, rho in readings(res)} <= {(leg, rho) for leg, _, rho in readings(clean)}
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["nonfinite_feedback_samples"] >= 19
+
+
+def test_a_full_disk_mid_run_is_one_line_and_keeps_what_was_written(walk_log, tmp_path, capsys, monkeypatch):
+    """Before: two chained tracebacks and no metrics. Now the run stops, writes every other
+    output it can (metrics.json with the error) and says so in one line, exit 2."""
+    from tercap_drake.runs.records import CsvRecorder
+    write = CsvRecorder.write
+
+    def full_after_40_rows(self, row):
+        if self.rows >= 40:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        write(self, row)
+    monkeypatch.setattr(CsvRecorder, "write", full_after_40_rows)
+    out = tmp_path / "o"
+    assert tercap(["replay", str(walk_log), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "No space left on device" in err and "trajectory.csv" in err
+    assert len((out / "trajectory.csv").read_text().splitlines()) == 41  # header + the rows written
+    m = json.loads((out / "metrics.json").read_text())
+    assert "No space left on device" in m["error"] and (out / "map.npz").exists()
+    assert not [f for f in os.listdir(out) if f.endswith(".tmp")]

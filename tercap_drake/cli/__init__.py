@@ -76,14 +76,22 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 2
+    from tercap_drake.runs.records import unlock_all
     try:
         return int(_load(args.command).run(args) or 0)
     except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take
         print(f"tercap {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # an output that cannot be written (disk full, folder gone read-only)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"tercap {args.command}: error: cannot write the outputs: {where}{e.strerror or e}"
+              " (everything written before is kept)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"tercap {args.command}: interrupted; data written so far is kept", file=sys.stderr)
         return 130
+    finally:
+        unlock_all()
 
 
 if __name__ == "__main__":

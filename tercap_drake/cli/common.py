@@ -71,16 +71,42 @@ def setup(args, flags=()):
     return scenario, config, make_out_dir(args.out)
 
 
-def make_out_dir(path) -> pathlib.Path:
-    """The output folder, created if needed; ConfigError (a usage error) if it cannot be."""
+def make_out_dir(path, flag: str = "--out") -> pathlib.Path:
+    """The output folder, created if needed and locked for this run (``FOLDER/.lock`` holds the
+    PID; released when the command ends). ConfigError (a usage error) if it cannot be created or
+    written, or another run holds it: all before any work starts."""
+    from tercap_drake.runs.records import OutDirInUse, lock_out_dir
     out = pathlib.Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
-        raise ConfigError(f"--out {out}: exists and is not a folder") from None
+        raise ConfigError(f"{flag} {out}: exists and is not a folder") from None
     except OSError as e:
-        raise ConfigError(f"--out {out}: cannot create the folder ({e.strerror})") from None
+        raise ConfigError(f"{flag} {out}: cannot create the folder ({e.strerror})") from None
+    try:
+        lock_out_dir(out)
+    except OutDirInUse as e:
+        raise ConfigError(f"{flag} {out}: {e}") from None
+    except OSError as e:  # read-only folder or file system: the lock file is the first write
+        raise ConfigError(f"{flag} {out}: cannot write in the folder ({e.strerror})") from None
     return out
+
+
+def check_writable_file(path, flag: str = "--out") -> pathlib.Path:
+    """An output file that can be written (its folder exists or can be made, and takes files;
+    the path is not a folder), checked before the work: ConfigError otherwise."""
+    import tempfile
+    p = pathlib.Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{flag} {p}: is a folder (give a file name, e.g. {p / 'fit.json'})")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=p.parent).close()
+    except FileExistsError:
+        raise ConfigError(f"{flag} {p}: {p.parent} exists and is not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"{flag} {p}: cannot write in {p.parent} ({e.strerror})") from None
+    return p
 
 
 def run_status(result) -> int:

@@ -62,6 +62,10 @@ def fit_kernel(footfalls_csv, config: GpMapConfig | None = None, max_points: int
     gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=n_restarts,
                                   random_state=seed).fit(X[use], y[use] - cfg.prior_mean)
     thesis = sklearn_kernel(GpMapConfig(nu=cfg.nu))
+    if not np.isfinite(gp.log_marginal_likelihood_value_):  # e.g. values of 1e308: the optimiser never moved
+        raise ValueError(f"the fit failed (log marginal likelihood {gp.log_marginal_likelihood_value_}): "
+                         f"x, y or rho out of any sane range (x, y {np.nanmin(X):.3g} .. {np.nanmax(X):.3g} m, "
+                         f"rho {np.nanmin(y):.3g} .. {np.nanmax(y):.3g})")
     return KernelFit(length_scale=float(gp.kernel_.k1.length_scale), noise=float(gp.kernel_.k2.noise_level),
                      nu=cfg.nu, prior_mean=cfg.prior_mean, n_accepted=int(len(y)),
                      n_used=int(len(y[use])), log_marginal_likelihood=float(gp.log_marginal_likelihood_value_),
@@ -95,6 +99,8 @@ def run(args) -> int:
     path = pathlib.Path(args.footfalls_csv)
     if not path.is_file():
         raise ConfigError(f"{path}: no such file")
+    if args.out:
+        common.check_writable_file(args.out)
     cfg = GpMapConfig(nu=args.nu, prior_mean=args.prior_mean)
     try:
         fit = fit_kernel(path, cfg, max_points=args.max_points, seed=args.seed)

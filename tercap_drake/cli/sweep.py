@@ -118,8 +118,12 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     fig.suptitle(f"Median (IQR band) and mean (dashed) over {n} arena x seed runs per planner "
                  "(fast measurement model)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    from tercap_drake.runs.records import atomic_file
+    try:
+        with atomic_file(path) as f:
+            fig.savefig(f, dpi=120, format="png")
+    finally:
+        plt.close(fig)
 
 
 def run(args) -> int:

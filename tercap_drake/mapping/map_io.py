@@ -17,12 +17,11 @@ MAP_KEYS = ("x", "y", "mean", "std", "leg_mean", "leg_std", "n_obs")
 
 def write_map_npz(path, smap: StiffnessMap) -> pathlib.Path:
     """Write ``smap`` to ``path`` (atomically: a temporary file, then rename)."""
+    from tercap_drake.runs.records import atomic_file
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, x=smap.x, y=smap.y, mean=smap.mean, std=smap.std,
-                        leg_mean=smap.leg_mean, leg_std=smap.leg_std, n_obs=np.int64(smap.n_obs))
-    tmp.replace(path)
+    with atomic_file(path) as f:
+        np.savez_compressed(f, x=smap.x, y=smap.y, mean=smap.mean, std=smap.std,
+                            leg_mean=smap.leg_mean, leg_std=smap.leg_std, n_obs=np.int64(smap.n_obs))
     return path
 
 
@@ -78,9 +77,10 @@ def plot_map_png(path, smap: StiffnessMap, truth_rho=None, footfalls=None, walke
         ax.set_ylim(ext[2], ext[3])
     fig.suptitle(title or f"GP stiffness map ({smap.n_obs} observations)")
     fig.tight_layout()
+    from tercap_drake.runs.records import atomic_file
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    with atomic_file(path) as f:
+        fig.savefig(f, dpi=dpi, format="png")
     return path
 
 

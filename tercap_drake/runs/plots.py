@@ -56,11 +56,14 @@ def walk_top_view(path_png, scenario, commanded: np.ndarray, walked: np.ndarray,
 
 def save(fig, path_png) -> pathlib.Path:
     """Write a figure as PNG (creating the folder) and close it."""
+    from tercap_drake.runs.records import atomic_file
     path_png = pathlib.Path(path_png)
-    path_png.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path_png, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_file(path_png) as f:
+            fig.savefig(f, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path_png
 
 

@@ -48,6 +48,40 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+class SignalShield:
+    """SIGINT and SIGTERM deferred while a run writes its final outputs: a second Ctrl-C or
+    SIGTERM (an impatient user, ``timeout -k``, a CI cancel) no longer cuts metrics.json,
+    map.png or replay.html short. The signals are only counted (``received``); a third one
+    restores the previous handlers and interrupts, as an escape hatch. Main thread only
+    (:meth:`take` returns None elsewhere, where Python delivers no signals anyway)."""
+
+    def __init__(self):
+        import signal
+        self.received: list[int] = []
+        self._previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s in self._previous:
+            signal.signal(s, self._defer)
+
+    @classmethod
+    def take(cls):
+        import threading
+        return cls() if threading.current_thread() is threading.main_thread() else None
+
+    def _defer(self, signum, frame):
+        import signal
+        self.received.append(signum)
+        if len(self.received) >= 2:
+            self.release()
+            raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+        print("tercap: signal received while writing the outputs; finishing them first", file=sys.stderr, flush=True)
+
+    def release(self) -> None:
+        import signal
+        for s, handler in self._previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        self._previous = {}
+
+
 @dataclasses.dataclass
 class RunSpec:
     """What to run. ``robot``: ``sim`` (on ``scenario``), ``hardware`` (``group``: a hebi-py
@@ -114,7 +148,10 @@ class Run:
             cfg.check_sim_step()
         self.out = pathlib.Path(spec.out_dir) if spec.out_dir else None
         if self.out:
+            from tercap_drake.runs.records import lock_out_dir
             self.out.mkdir(parents=True, exist_ok=True)
+            lock_out_dir(self.out)  # (re-entrant: the CLI took it already) released by close()
+        self._locked = self.out
         meshcat = spec.meshcat
         if meshcat is None and spec.replay and spec.robot == "sim":
             from tercap_drake.diagrams.simulation import make_meshcat
@@ -131,6 +168,7 @@ class Run:
         try:
             self._build(spec, meshcat)
         except BaseException as e:
+            self._unlock()
             if self.writer is not None:  # a robot that refused to start: say so in its log
                 from tercap_drake.hardware_interface.safety import HardwareStartupError
                 if isinstance(e, HardwareStartupError):
@@ -139,6 +177,8 @@ class Run:
             raise
         self.timing: dict = {}
         self._closed = False
+        self._shield = None
+        self._write_error: OSError | None = None
 
     def _build(self, spec: RunSpec, meshcat) -> None:
         from tercap_drake.runs.footfall_log import FootfallLog
@@ -262,9 +302,14 @@ class Run:
             interrupted = True  # everything measured so far is written by finish()
             signal_name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
             t = simulator.get_context().get_time()
+        except OSError as e:  # an output that cannot be written (a full disk): stop, keep what is written
+            self._write_error = e
+            error = f"cannot write the outputs at t = {simulator.get_context().get_time():.3f} s: {e}"
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
+            if self._shield is None:  # from here to the end of finish(), a signal waits for the writes
+                self._shield = SignalShield.take()
         self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
                        "fell": fell, "error": error, "interrupted": interrupted, "signal": signal_name}
         return self.timing
@@ -297,9 +342,30 @@ class Run:
         return self.eval(self.pipe.mapper, "stiffness_map") if self.pipe.mapper is not None else None
 
     def finish(self, metrics: dict, *, map_title: str = "", footfalls_title: str = "") -> RunResult:
-        """Close the recorders and write the standard outputs; returns the RunResult."""
+        """Close the recorders and write the standard outputs; returns the RunResult. A signal
+        during the writes waits until they are done (:class:`SignalShield`, taken by
+        :meth:`advance`); an output that cannot be written (a full disk) does not stop the
+        others: the first such OSError is raised once all were tried, metrics.json last."""
+        try:
+            return self._finish(metrics, map_title, footfalls_title)
+        finally:
+            self._unlock()
+            if self._shield is not None:
+                self._shield.release()
+                self._shield = None
+
+    def _finish(self, metrics: dict, map_title: str, footfalls_title: str) -> RunResult:
         from tercap_drake.runs.walking import write_map_outputs
-        self.close()
+        failed: list[OSError] = [self._write_error] if self._write_error is not None else []
+
+        def attempt(write, *a, **kw):
+            try:
+                return write(*a, **kw)
+            except OSError as e:
+                failed.append(e)
+                return None
+
+        attempt(self._close_recorders)
         out, files = self.out, {}
         smap = self.stiffness_map()
         walked = self.recorder.array()[:, 1:3] if self.recorder.samples else None
@@ -307,28 +373,33 @@ class Run:
         metrics = dict(metrics)
         metrics["provenance"] = provenance(self.spec, self.started_at)
         if out:
-            files["config.yaml"] = write_config_yaml(out / "config.yaml", self.spec.config)
+            files["config.yaml"] = attempt(write_config_yaml, out / "config.yaml", self.spec.config)
             if self.recorder.samples:
                 files["trajectory.csv"] = out / "trajectory.csv"
             if self.footfall_log is not None:
                 files["footfalls.csv"] = out / "footfalls.csv"
             if smap is not None:
-                write_map_outputs(out, smap, self.spec.scenario, self.footfall_log, walked,
-                                  title=map_title or f"GP stiffness map after tercap {self.spec.name}")
+                attempt(write_map_outputs, out, smap, self.spec.scenario, self.footfall_log, walked,
+                        title=map_title or f"GP stiffness map after tercap {self.spec.name}")
                 files["map.npz"], files["map.png"] = out / "map.npz", out / "map.png"
             if self.spec.scenario is not None and self.footfall_log is not None and walked is not None:
                 from tercap_drake.runs.plots import footfall_map
-                files["footfalls.png"] = footfall_map(out / "footfalls.png", self.spec.scenario, rows, walked,
-                                                      title=footfalls_title or f"Footfalls ({self.spec.name})")
+                files["footfalls.png"] = attempt(footfall_map, out / "footfalls.png", self.spec.scenario, rows, walked,
+                                                 title=footfalls_title or f"Footfalls ({self.spec.name})")
         if self.spec.replay:
             replay = pathlib.Path(self.spec.replay)
             if out and not replay.is_absolute() and replay.parent == pathlib.Path("."):
                 replay = out / replay
-            written = self.pipe.save_replay(replay)
+            written = attempt(self.pipe.save_replay, replay)
             if written is not None:
                 files["replay.html"] = written
+        if failed and not metrics.get("error"):
+            metrics["error"] = f"cannot write the outputs: {failed[0]}"
         if out:
-            files["metrics.json"] = write_json(out / "metrics.json", metrics)
+            files["metrics.json"] = attempt(write_json, out / "metrics.json", metrics)
+        files = {k: v for k, v in files.items() if v is not None and pathlib.Path(v).exists()}
+        if failed:
+            raise failed[0]
         log = self.footfall_log
         return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows,
                          measurements=list(log.measurements) if log else [],
@@ -338,6 +409,17 @@ class Run:
                          odometry=np.array(self.recorder.odometry) if self.recorder.odometry else None)
 
     def close(self) -> None:
+        """Close the recorders and release the output folder and the signal shield (finish()
+        does all this itself; call it on a run that will not be finished)."""
+        try:
+            self._close_recorders()
+        finally:
+            self._unlock()
+            if self._shield is not None:
+                self._shield.release()
+                self._shield = None
+
+    def _close_recorders(self) -> None:
         if self._closed:
             return
         self._closed = True
@@ -346,6 +428,12 @@ class Run:
             self.footfall_log.close()
         if self.writer is not None:
             self.writer.close()
+
+    def _unlock(self) -> None:
+        if self._locked is not None:
+            from tercap_drake.runs.records import unlock_out_dir
+            unlock_out_dir(self._locked)
+            self._locked = None
 
 
 # --------------------------------------------------------------------------- provenance
@@ -389,6 +477,5 @@ def provenance(spec: RunSpec, started_at) -> dict:
 def write_config_yaml(path, config) -> pathlib.Path:
     """The effective configuration, every key (Drake's typed YAML: ``--config`` reads it back)."""
     from pydrake.common.yaml import yaml_dump_typed
-    path = pathlib.Path(path)
-    path.write_text(yaml_dump_typed(config))
-    return path
+    from tercap_drake.runs.records import write_text
+    return write_text(path, yaml_dump_typed(config))
