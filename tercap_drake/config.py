@@ -10,6 +10,7 @@ numbers, got 'big'``) instead of a bare conversion message.
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 import types
 import typing
@@ -22,9 +23,11 @@ class ConfigError(ValueError):
     """A configuration or scenario file is wrong; the message is one line naming the place."""
 
 
-# Value rules a configuration field may carry (``field(..., rule=...)``); NaN fails every rule,
-# inf passes "positive" and "non-negative" (e.g. max_rse: .inf switches that gate off). A list
-# value is checked element by element.
+# Value rules a configuration field may carry (``field(..., rule=...)``); NaN fails every rule.
+# Values must also be finite, unless the field says ``unlimited=True`` (there ``.inf`` means "no
+# limit": e.g. max_rse: .inf switches that gate off), and at most the field's ``max`` where it has
+# one (bounds that keep memory and time sane: a gait period of 1e308 s is no gait). A list value
+# is checked element by element.
 RULES = {
     "positive": lambda v: v > 0,
     "non-negative": lambda v: v >= 0,
@@ -34,26 +37,50 @@ RULES = {
 }
 
 
-def field(default=dataclasses.MISSING, *, factory=dataclasses.MISSING, rule: str | None = None):
+#: [Hz] the highest rate a loop may be given (a periodic event at 1e308 Hz never lets time advance)
+MAX_RATE_HZ = 10000.0
+#: the largest seed numpy and pycma take (32 bits)
+MAX_SEED = 2 ** 32 - 1
+
+
+def field(default=dataclasses.MISSING, *, factory=dataclasses.MISSING, rule: str | None = None,
+          max: float | None = None, unlimited: bool = False):
     """A dataclass field with its default and its value rule (one of RULES) side by side, so the
-    range a key accepts is read where the key is defined (``run_config.check_values``)."""
+    range a key accepts is read where the key is defined (``run_config.check_values``);
+    ``max``: the largest value it takes; ``unlimited``: ``.inf`` is allowed (means no limit)."""
     if rule is not None and rule not in RULES:
         raise ValueError(f"unknown rule {rule!r} (one of {', '.join(RULES)})")
-    return dataclasses.field(default=default, default_factory=factory, metadata={"rule": rule} if rule else {})
+    meta = {k: v for k, v in (("rule", rule), ("max", max), ("unlimited", unlimited)) if v}
+    return dataclasses.field(default=default, default_factory=factory, metadata=meta)
 
 
-def rules_of(cls, prefix: str = "") -> dict[str, str]:
-    """Dotted key -> rule for every field of a dataclass tree that has one."""
+def rules_of(cls, prefix: str = "", what: str = "rule") -> dict[str, object]:
+    """Dotted key -> rule (or ``what``: ``max``, ``unlimited``) for every field of a dataclass
+    tree that has one."""
     out = {}
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         key = f"{prefix}{f.name}"
-        if f.metadata.get("rule"):
-            out[key] = f.metadata["rule"]
+        if f.metadata.get(what):
+            out[key] = f.metadata[what]
         tp = hints[f.name]
         if dataclasses.is_dataclass(tp):
-            out.update(rules_of(tp, key + "."))
+            out.update(rules_of(tp, key + ".", what))
     return out
+
+
+def nonfinite_keys(obj, where: str = "", unlimited=frozenset(), inf_ok: bool = False):
+    """(dotted key, value) of every NaN float in a dataclass tree, and of every infinite one
+    whose field is not ``unlimited``."""
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            key = f"{where}.{f.name}" if where else f.name
+            yield from nonfinite_keys(getattr(obj, f.name), key, unlimited, key in unlimited)
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            yield from nonfinite_keys(v, f"{where}[{i}]", unlimited, inf_ok)
+    elif isinstance(obj, float) and (math.isnan(obj) or (math.isinf(obj) and not inf_ok)):
+        yield where, obj
 
 
 def _type_name(tp) -> str:
@@ -125,15 +152,31 @@ def _check(value, tp, where: str) -> None:
         return
 
 
+def read_text_file(path, label: str | None = None) -> str:
+    """A text file's contents: ConfigError (one line) if it is missing, unreadable, binary (holds
+    NUL bytes) or not UTF-8."""
+    p = pathlib.Path(path)
+    label = label or str(p)
+    if not p.is_file():
+        raise ConfigError(f"{label}: no such file")
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{label}: cannot read it ({e.strerror})") from None
+    if b"\0" in data:
+        raise ConfigError(f"{label}: a binary file, not text (NUL byte at {data.index(bytes(1))})")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{label}: not UTF-8 text (byte {e.start})") from None
+
+
 def load_typed(schema, *, path: str | pathlib.Path | None = None, text: str | None = None,
                label: str | None = None):
     """Load ``schema`` (a dataclass type) from a YAML file or string, with clear errors."""
     label = label or (str(path) if path is not None else "<config>")
     if path is not None:
-        p = pathlib.Path(path)
-        if not p.is_file():
-            raise ConfigError(f"{label}: no such file")
-        text = p.read_text()
+        text = read_text_file(path, label)
     text = text or ""
     try:
         raw = yaml.safe_load(text)

@@ -10,7 +10,7 @@ is built, instead of failing deep inside a run). ``docs/configuration.md`` lists
 import dataclasses
 import math
 
-from tercap_drake.config import RULES, ConfigError, load_typed, rules_of, set_key
+from tercap_drake.config import RULES, ConfigError, load_typed, nonfinite_keys, rules_of, set_key
 from tercap_drake.hardware_interface.hebi_system import HebiConfig
 from tercap_drake.locomotion.gait import GaitConfig
 from tercap_drake.mapping.gp_map import GpMapConfig
@@ -35,24 +35,19 @@ def _get(cfg, key: str):
     return cfg
 
 
-def _nan_keys(obj, where: str = ""):
-    """Dotted keys of every NaN float in a dataclass tree."""
-    if dataclasses.is_dataclass(obj):
-        for f in dataclasses.fields(obj):
-            yield from _nan_keys(getattr(obj, f.name), f"{where}.{f.name}" if where else f.name)
-    elif isinstance(obj, (list, tuple)):
-        for i, v in enumerate(obj):
-            yield from _nan_keys(v, f"{where}[{i}]")
-    elif isinstance(obj, float) and math.isnan(obj):
-        yield where
-
-
 def check_values(cfg) -> None:
-    """Raise ConfigError naming the first key whose value is NaN or out of its range (the
-    rules stand beside the fields: ``config.field(..., rule=...)``)."""
-    nan = next(_nan_keys(cfg), None)
-    if nan is not None:
-        raise ConfigError(f"{nan}: is NaN")
+    """Raise ConfigError naming the first key whose value is NaN, infinite (unless its field is
+    ``unlimited``), above its field's ``max`` or out of its rule's range (the rules stand beside
+    the fields: ``config.field(..., rule=..., max=...)``)."""
+    unlimited = frozenset(rules_of(type(cfg), what="unlimited"))
+    for key, bad in nonfinite_keys(cfg, unlimited=unlimited):
+        raise ConfigError(f"{key}: is NaN" if math.isnan(bad) else f"{key}: must be finite, got {bad!r}")
+    for key, top in rules_of(type(cfg), what="max").items():
+        value = _get(cfg, key)
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if v > top:
+                raise ConfigError(f"{key}: must be at most {top:g}, got {v!r}" if isinstance(top, float)
+                                  else f"{key}: must be at most {top}, got {v!r}")
     for key, rule in rules_of(type(cfg)).items():
         ok = RULES[rule]
         value = _get(cfg, key)

@@ -179,3 +179,61 @@ def test_a_file_that_is_not_a_mapping_says_so_once(tmp_path):
     path.write_text("sim: 3\n")
     with pytest.raises(ConfigError, match=r"run.yaml: sim: expected a mapping of keys for SimConfig, got 3$"):
         load_run_config(path)
+
+
+# --------------------------------------------------------------------------- issue 22
+@pytest.mark.parametrize("setting, needle", [
+    ("gait.period=.inf", "gait.period: must be finite, got inf"),
+    ("gait.period=1e308", "gait.period: must be at most 60"),
+    ("mapping.noise=.inf", "mapping.noise: must be finite"),
+    ("mapping.length_scale=1e300", "mapping.length_scale: must be at most 100"),
+    ("perception.efsm.rate_hz=1e308", "perception.efsm.rate_hz: must be at most 10000"),
+    ("planner.planner.seed=4294967296", "planner.planner.seed: must be at most 4294967295"),
+])
+def test_values_that_crashed_later_are_refused_first(setting, needle, tmp_path, capsys, monkeypatch):
+    """Before: each passed validation and crashed in the run with a traceback (exit 1)."""
+    from tercap_drake.cli import main
+    import tercap_drake.planning.measurement_model as mm
+    monkeypatch.setattr(mm, "run_measurement_model", lambda *a, **k: pytest.fail("ran with a bad value"))
+    assert main(["explore", "--measurement-model", "--set", setting, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
+
+
+def test_inf_still_switches_a_gate_off_but_nowhere_else():
+    cfg = RunConfig()
+    cfg.perception.extractor.max_mse = float("inf")
+    cfg.validate()
+    cfg.perception.extractor.t_k = [float("inf")] * 6
+    with pytest.raises(ConfigError, match=r"perception\.extractor\.t_k\[0\]: must be finite"):
+        cfg.validate()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["explore", "--seed", "4294967296"], "argument --seed: must be at most 4294967295"),
+    (["sweep", "--scenarios", "300000000"], "argument --scenarios: must be at most 100000"),
+    (["calibrate", "--footfalls", "3"], "--footfalls: must be at least 6"),
+])
+def test_oversized_flags_are_usage_errors(argv, needle, tmp_path, capsys):
+    from tercap_drake.cli import main
+    try:
+        status = main([*argv, "--out", str(tmp_path / "o")])
+    except SystemExit as e:  # argparse's own usage errors
+        status = e.code
+    assert status == 2 and needle in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("data", [b"gait:\x00 period: 1", "gait: {period: 1.5}  # \xe9\n".encode("latin-1")])
+def test_binary_or_non_utf8_config_and_waypoint_files_are_one_line(tmp_path, capsys, data):
+    from tercap_drake.cli import main
+    from tercap_drake.locomotion.paths import load_waypoints
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(data)
+    assert main(["walk", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(bad) in err and "\n" not in err
+    for name in ("w.yaml", "w.csv"):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ConfigError, match=str(tmp_path / name)):
+            load_waypoints(tmp_path / name)

@@ -49,6 +49,21 @@ def test_issue_schema_example_is_accepted_and_overrides_merge():
     ("buried: [{center: [1, 1], size: [0.2, 0.2], depth: 0.3}]", "buried[0].depth"),
     ("default_material: lava", "default_material: unknown material 'lava'"),
     ("start: {xy: [9, 9]}", "start.xy"),
+    # issue 22: values that passed and then crashed, or were silently ignored
+    ("arena: {resolution: .nan}", "arena.resolution: must be a finite number"),
+    ("arena: {resolution: .inf}", "arena.resolution: must be a finite number"),
+    ("arena: {margin: .nan}", "arena.margin: must be a finite number"),
+    ("arena: {size: [.inf, 4.6]}", "arena.size[0]: must be a finite number"),
+    ("floor_margin: .nan", "floor_margin: must be a finite number"),
+    ("floor_margin: 1e300", "floor_margin: must be in 0 .. 100 m"),
+    ("patches: [{material: plank, center: [.nan, 1], size: [1, 1]}]", "patches[0].center[0]: must be a finite"),
+    ("arena: {size: [300, 300]}", "more than 250000 cells"),
+    ("arena: {size: [100000, 100000], resolution: 10}", "more than 250000 cells"),
+    ("materials: {mattress: {hydroelastic_modulus: -5.0}}", "materials.mattress.hydroelastic_modulus: must be finite and positive"),
+    ("materials: {mattress: {hydroelastic_modulus: .nan}}", "materials.mattress.hydroelastic_modulus"),
+    ("materials: {foam: {friction: -0.2}}", "materials.foam.friction: must be finite and non-negative"),
+    ("materials: {foam: {color: [0.5, 0.5]}}", "materials.foam.color: expected [r, g, b, a]"),
+    ("materials: {goo: {point_stiffness: 0.0}}", "materials.goo.point_stiffness"),
 ])
 def test_bad_scenarios_give_one_clear_line(text, needle):
     with pytest.raises(ConfigError) as e:
@@ -102,3 +117,15 @@ def test_a_foot_disk_over_a_plank_edge_is_on_a_border():
     assert scn.truth_on_border(sc, 3.5, 1.15 + 0.5 * r, r)       # centre on mattress, disk on plank
     assert scn.truth_on_border(sc, 3.5, 1.15 - 0.5 * r, r)
     assert scn.truth_at(sc, 3.5, 1.15 + 0.5 * r)[1] is False
+
+
+def test_a_binary_or_non_utf8_scenario_file_is_one_line(tmp_path):
+    for name, data in (("bin.yaml", b"arena:\x00\x01\x02"), ("latin1.yaml", "name: caf\xe9\n".encode("latin-1"))):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ConfigError) as e:
+            scn.load_scenario(tmp_path / name)
+        assert str(e.value).startswith(str(tmp_path / name)) and "\n" not in str(e.value)
+
+
+def test_the_cell_bound_admits_a_25_m_arena():
+    scn.parse_scenario("arena: {size: [24.8, 24.8]}")  # 500 x 500 cells with the 0.1 m margins

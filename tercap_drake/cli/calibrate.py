@@ -3,6 +3,7 @@
 import sys
 
 from tercap_drake.cli import common
+from tercap_drake.config import ConfigError
 from tercap_drake.perception.stiffness import installed_scale_file
 
 HELP = "rebuild the per-leg stiffness scale t_k on the reference material (thesis 5.4.4)"
@@ -32,9 +33,9 @@ def run(args) -> int:
     from tercap_drake.runs.walking import warmup_time
 
     # Calibrate against the raw regression: the scale being rebuilt must not feed itself.
-    scenario, config, out = common.setup(args, [("perception.extractor.scale_file", "", "calibrate")])
     if args.footfalls < 6:
-        raise SystemExit("tercap calibrate: --footfalls must be at least 6 (one per leg)")
+        raise ConfigError(f"--footfalls: must be at least 6 (one per leg), got {args.footfalls}")
+    scenario, config, out = common.setup(args, [("perception.extractor.scale_file", "", "calibrate")])
     meshcat = common.meshcat_if_asked(args)
     bar = common.SimProgress(args.footfalls, "calibrate", unit="footfalls")
 

@@ -5,7 +5,7 @@ import math
 import pathlib
 import sys
 
-from tercap_drake.config import ConfigError
+from tercap_drake.config import MAX_SEED, ConfigError
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import load_run_config
 
@@ -29,6 +29,21 @@ finite_float = _number(float, math.isfinite, "a finite number")
 unit_float = _number(float, lambda v: 0 <= v <= 1, "in [0, 1]")
 positive_int = _number(int, lambda v: v >= 1, "a positive integer")
 nonneg_int = _number(int, lambda v: v >= 0, "a non-negative integer")
+
+
+def int_up_to(top: int, what: str, low=positive_int):
+    """argparse type: ``low``'s integers up to ``top`` (a seed, or a count that sizes memory or time)."""
+    high = _number(int, lambda v: v <= top, f"at most {top} ({what})")
+
+    def parse(text: str):
+        low(text)
+        return high(text)
+    parse.__name__ = "int"
+    return parse
+
+
+seed_int = int_up_to(MAX_SEED, "a 32-bit seed")
+seed0_int = int_up_to(MAX_SEED, "a 32-bit seed", low=nonneg_int)
 
 
 def add_scenario_arg(parser, default: str) -> None:

@@ -14,7 +14,7 @@ def add_arguments(parser) -> None:
                              "default: the config's planner.kind (adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
                         help="distance to walk [m] (default: the config's planner.planner.distance_budget, 12 m)")
-    parser.add_argument("--seed", type=common.positive_int, default=None,
+    parser.add_argument("--seed", type=common.seed_int, default=None,
                         help="planner seed (positive integer; default: the config's planner.planner.seed, 1)")
     parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")
     parser.add_argument("--log", default=None, metavar="FILE",

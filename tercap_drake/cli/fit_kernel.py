@@ -81,7 +81,7 @@ def add_arguments(parser) -> None:
                         help="prior mean subtracted before fitting (majority terrain score)")
     parser.add_argument("--max-points", type=common.positive_int, default=1500,
                         help="subsample (seeded) to at most this many footfalls (the fit is O(n^3))")
-    parser.add_argument("--seed", type=common.nonneg_int, default=0, help="seed of the subsample and restarts")
+    parser.add_argument("--seed", type=common.seed0_int, default=0, help="seed of the subsample and restarts")
 
 
 def format_fit(fit) -> str:

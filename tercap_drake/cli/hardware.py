@@ -31,7 +31,7 @@ def add_arguments(parser) -> None:
                         help="with --path explore: the planner (default: the config's planner.kind, adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
                         help="with --path explore: distance to walk [m] (default: planner.planner.distance_budget, 12 m)")
-    parser.add_argument("--seed", type=common.positive_int, default=None,
+    parser.add_argument("--seed", type=common.seed_int, default=None,
                         help="with --path explore: planner seed (default: planner.planner.seed, 1)")
     common.add_scenario_arg(parser, "mattress")
     common.add_output_args(parser, "runs/hardware", replay=False)

@@ -18,12 +18,17 @@ COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m",
            "iou_stiff", "false_positive_blobs", "footholds", "objects", "replans", "wall_s"]
 
 
+#: the most arenas (and seeds per arena) a sweep takes: its job list is built up front (a
+#: measurement-model run takes seconds, so 100 000 of them is already weeks)
+MAX_RUNS = 100_000
+
+
 def add_arguments(parser) -> None:
-    parser.add_argument("--scenarios", type=common.positive_int, default=20, help="number of random arenas (default 20)")
-    parser.add_argument("--first-scenario", type=common.nonneg_int, default=0, help="seed of the first arena (default 0)")
+    parser.add_argument("--scenarios", type=common.int_up_to(MAX_RUNS, "arenas"), default=20, help="number of random arenas (default 20)")
+    parser.add_argument("--first-scenario", type=common.seed0_int, default=0, help="seed of the first arena (default 0)")
     parser.add_argument("--planners", default="cmaes,adaptive,lawnmower",
                         help="comma-separated: cmaes, adaptive, lawnmower (default: all three)")
-    parser.add_argument("--seeds", type=common.positive_int, default=1, help="seeds per arena and planner (default 1)")
+    parser.add_argument("--seeds", type=common.int_up_to(MAX_RUNS, "seeds"), default=1, help="seeds per arena and planner (default 1)")
     parser.add_argument("--budget-frac", type=common.positive_float, default=0.5,
                         help="distance budget as a fraction of the full lawnmower path (default 0.5)")
     parser.add_argument("--checkpoints", type=common.positive_int, default=10, help="map scores per run (default 10)")
@@ -134,6 +139,9 @@ def run(args) -> int:
     if bad or not planners:
         raise ConfigError(f"--planners: unknown {bad or planners} (choose from cmaes, adaptive, lawnmower)")
     overrides = {k: v for k, v in (("iterations", args.iterations), ("population", args.population)) if v}
+    if args.first_scenario + args.scenarios - 1 > common.MAX_SEED:
+        raise ConfigError(f"--first-scenario {args.first_scenario} + --scenarios {args.scenarios}: arena seeds "
+                          f"must stay at most {common.MAX_SEED}")
     out = common.make_out_dir(args.out)
     jobs = [(a, p, s, args.budget_frac, args.checkpoints, overrides)
             for a in range(args.first_scenario, args.first_scenario + args.scenarios)

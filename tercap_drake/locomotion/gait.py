@@ -78,8 +78,8 @@ _SWING = tuple(np.isin(np.arange(d.NUM_LEGS), t) for t in d.TRIPODS)
 
 @dataclasses.dataclass
 class GaitConfig:
-    period: float = field(1.5, rule="positive")              # T: full gait cycle [s] (both tripods swing once)
-    dt: float = field(1.0 / 240.0, rule="positive")          # control period [s]
+    period: float = field(1.5, rule="positive", max=60.0)            # T: full gait cycle [s] (both tripods swing once)
+    dt: float = field(1.0 / 240.0, rule="positive", max=0.1)        # control period [s]
     double_support: float = field(0.75, rule="non-negative")     # weight-shift time after each swing, all feet down [s]
     shift_height: float = field(0.03, rule="non-negative")       # touch-down height above the stance height [m]
     lift_height: float = field(0.07, rule="positive")        # how far the unloading tripod rises in the weight shift [m]

@@ -11,7 +11,7 @@ import pathlib
 
 import numpy as np
 
-from tercap_drake.config import ConfigError, load_typed
+from tercap_drake.config import ConfigError, load_typed, read_text_file
 from tercap_drake.messages import Path
 
 BUILTIN = ("straight", "turn", "square", "lawnmower")
@@ -93,7 +93,7 @@ class WaypointFile:
 def _csv_waypoints(path: pathlib.Path) -> list[list[float]]:
     """Rows ``x, y[, yaw]`` of a CSV file (a first line that is not numbers is a header)."""
     import csv
-    rows = [r for r in csv.reader(path.read_text().splitlines()) if r and any(c.strip() for c in r)]
+    rows = [r for r in csv.reader(read_text_file(path).splitlines()) if r and any(c.strip() for c in r)]
     out = []
     for i, r in enumerate(rows):
         try:

@@ -78,7 +78,7 @@ from scipy.linalg.lapack import dtrtrs
 from sklearn.gaussian_process.kernels import Kernel, Matern, WhiteKernel
 from threadpoolctl import ThreadpoolController
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.messages import FootholdMeasurement, StiffnessMap, frozen_array
 
 THESIS_LENGTH_SCALE = 0.16
@@ -150,13 +150,13 @@ def _solve_rank_k(L22: np.ndarray, C: np.ndarray, beta: np.ndarray):
 @dataclasses.dataclass
 class GpMapConfig:
     """GP stiffness map settings (thesis 6.2-6.3 defaults)."""
-    length_scale: float = field(THESIS_LENGTH_SCALE, rule="positive")  # Matern length scale [m]
+    length_scale: float = field(THESIS_LENGTH_SCALE, rule="positive", max=100.0)  # Matern length scale [m]
     nu: float = field(1.5, rule="positive")                            # Matern smoothness (0.5, 1.5, 2.5, inf, ...)
-    noise: float = field(THESIS_NOISE, rule="positive")                # WhiteKernel noise_level = sigma_n^2 (a variance)
+    noise: float = field(THESIS_NOISE, rule="positive", max=100.0)                # WhiteKernel noise_level = sigma_n^2 (a variance)
     prior_mean: float = field(1.0, rule="in [0, 1]")                    # majority terrain score (1.0 = mattress)
     per_leg: bool = True                       # one GP per leg (thesis); False: one GP, all legs
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
-    rate_hz: float = field(250.0, rule="positive")                     # mapper update rate
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)                     # mapper update rate
     threads: int = field(2, rule="at least 1")                           # threads for the grid update (1 = none)
     latency: float | None = None               # heap: None applies all queued each tick, else
                                                # only those with time <= now - latency

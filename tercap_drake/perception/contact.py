@@ -29,7 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, MAX_SEED, field
 from tercap_drake.robot.daisy import NUM_LEGS
 
 _SENSOR_STREAM = 0xC0CA  # separates the sensor's random stream from other seeded sims
@@ -40,7 +40,7 @@ MODES = ("grf", "sensor")
 class ContactConfig:
     """Contact estimator (eqs. 6, 7). Forces in N; sensor thresholds in reading units."""
     mode: str = "grf"
-    rate_hz: float = field(250.0, rule="positive")
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
     f_c: float = field(0.0, rule="non-negative")
     hysteresis: bool = False
     f_on: float = field(5.0, rule="non-negative")
@@ -72,8 +72,8 @@ class ContactSensorConfig:
     full_scale: float = field(1.0, rule="positive")
     saturation_force: float = field(20.0, rule="positive")
     noise_std: float = field(0.01, rule="non-negative")
-    rate_hz: float = field(250.0, rule="positive")
-    seed: int = 0
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
+    seed: int = field(0, max=MAX_SEED)
 
 
 # --------------------------------------------------------------------------- pure core

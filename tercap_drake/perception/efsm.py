@@ -66,7 +66,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.messages import (
     OUTBOX_LENGTH,
     FootfallSequence,
@@ -84,7 +84,7 @@ class EfsmConfig:
     """EFSM rate (thesis: 250 Hz), the phase every leg starts in, the recording cap (beyond it
     the newest sample overwrites the last one, so a sequence's duration stays true and Check 2
     rejects it) and the length of the ``footfall_sequences`` outbox."""
-    rate_hz: float = field(250.0, rule="positive")
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
     initial_phase: str = "SWG"
     max_samples: int = field(2000, rule="at least 1")
     outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")

@@ -34,7 +34,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, MAX_SEED, field
 from tercap_drake.robot.daisy import NUM_LEGS, foot_positions
 
 _CAMERA_STREAM = 0x7CA3  # separates the camera's random stream from other seeded sims
@@ -103,19 +103,19 @@ def pose_from_message(msg, link: str = "camera") -> RigidTransform | None:
 class TrackingCameraConfig:
     """Simulated T265. Noise defaults to zero (an ideal camera); std values are per sample,
     drift values are random-walk intensities (m/sqrt(s), rad/sqrt(s)); rpy order roll, pitch, yaw."""
-    rate_hz: float = field(200.0, rule="positive")
+    rate_hz: float = field(200.0, rule="positive", max=MAX_RATE_HZ)
     position_std: float = field(0.0, rule="non-negative")
     rpy_std: list[float] = field(factory=lambda: [0.0, 0.0, 0.0], rule="non-negative")
     position_drift: float = field(0.0, rule="non-negative")
     rpy_drift: list[float] = field(factory=lambda: [0.0, 0.0, 0.0], rule="non-negative")
-    seed: int = 0
+    seed: int = field(0, max=MAX_SEED)
 
 
 @dataclasses.dataclass
 class LegOdometryConfig:
     """Vision-denied dead reckoning: update rate and the body's initial pose in M (position and
     yaw; roll and pitch come from the gravity-aligned orientation input)."""
-    rate_hz: float = field(250.0, rule="positive")
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
     initial_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     initial_yaw: float = 0.0
 

@@ -30,7 +30,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot.daisy_kernels import foot_forces as foot_forces_kernel
 
@@ -43,7 +43,7 @@ class ObserverConfig:
     """``dynamics``: remove the legs' own inertial torques from the force estimate (needs ``v``
     at a steady rate: the update rate ``rate_hz``, the EFSM's 250 Hz)."""
     dynamics: bool = True
-    rate_hz: float = field(250.0, rule="positive")
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
 
 
 class LegDynamics:

@@ -63,7 +63,7 @@ import yaml
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import ConfigError, field, load_typed
+from tercap_drake.config import ConfigError, MAX_RATE_HZ, field, load_typed
 from tercap_drake.messages import (
     OUTBOX_LENGTH,
     FootfallSequence,
@@ -113,24 +113,24 @@ class StiffnessExtractorConfig:
     anything else is a path that must exist."""
     t_k: list[float] = field(factory=lambda: list(THESIS_T_K), rule="positive")
     scale_file: str = "auto"
-    rate_hz: float = field(50.0, rule="positive")
+    rate_hz: float = field(50.0, rule="positive", max=MAX_RATE_HZ)
     min_lnd_samples: int = field(1, rule="at least 1")
     min_was_samples: int = field(1, rule="at least 1")
     min_fit_samples: int = field(8, rule="at least 1")
-    max_duration_factor: float = field(1.5, rule="positive")
+    max_duration_factor: float = field(1.5, rule="positive", unlimited=True)
     rigid_extension: float = field(0.004, rule="positive")
     rigid_min_force: float = field(40.0, rule="non-negative")   # [N] a rigid reading needs a peak GRF at least this high
-    max_time_gap: float = field(0.02, rule="positive")
-    max_force_jump: float = field(40.0, rule="positive")
-    max_displacement_jump: float = field(0.01, rule="positive")
+    max_time_gap: float = field(0.02, rule="positive", unlimited=True)
+    max_force_jump: float = field(40.0, rule="positive", unlimited=True)
+    max_displacement_jump: float = field(0.01, rule="positive", unlimited=True)
     peak_drop: float = field(0.1, rule="in (0, 1)")      # the loading ramp ends when the GRF falls 10% below its peak
     buried_check: bool = True   # rigid once loaded, under a soft layer (see extract): rho = 0
     buried_fraction: float = field(0.4, rule="in (0, 1)")   # "loaded": force above this fraction of the ramp's peak
     buried_min_extension: float = field(0.006, rule="non-negative")  # the buried check needs a ramp that sank this far [m]
     buried_max_loaded: float = field(0.002, rule="non-negative")     # ... and whose loaded part sank less than this [m]
-    stiff_ratio: float = field(3.0, rule="non-negative")    # a fit failing the gates is kept if K >= this x t_k (0: never)
-    max_rse: float = field(35.0, rule="positive")
-    max_mse: float = field(85.0, rule="positive")
+    stiff_ratio: float = field(3.0, rule="non-negative", unlimited=True)    # a fit failing the gates is kept if K >= this x t_k (0: never)
+    max_rse: float = field(35.0, rule="positive", unlimited=True)
+    max_mse: float = field(85.0, rule="positive", unlimited=True)
     outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")
 
 

@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_SEED, field
 from tercap_drake.locomotion.gait import GaitConfig
 from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.messages import StiffnessMap
@@ -76,14 +76,14 @@ class PlannerConfig:
     horizon: float = 0.8             # h: local end this far along P_g [m]
     iterations: int = 100            # n: CMA-ES iterations per replan
     population: int = 10             # p: candidates per iteration
-    seed: int = 1                    # pycma seed (0 would mean time-based: refused)
+    seed: int = field(1, max=MAX_SEED)  # pycma seed (0 would mean time-based: refused)
     nodes: int = 3                   # intermediate nodes optimised per local path
     sigma0: float = field(0.3, rule="positive")              # initial CMA-ES step, in units of B/2
     penalty_weight: float = field(20.0, rule="non-negative")     # w_p of the budget penalty
     lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
     coverage_spacing: float = field(0.5, rule="positive")    # lane spacing of the thesis' predetermined lawnmower [m]
     body_margin: float = field(0.6, rule="non-negative")         # nodes stay this far inside the arena (feet inside) [m]
-    distance_budget: float = field(12.0, rule="non-negative")  # total distance to walk [m]; 0: until P_g ends
+    distance_budget: float = field(12.0, rule="non-negative", max=1e5)  # total distance to walk [m]; 0: until P_g ends
     adaptive_threshold: float = field(0.5, rule="in [0, 1]")  # rho below this counts as stiffer than the majority
     adaptive_floor: float = field(0.05, rule="in [0, 1]")     # smallest cell weight of the adaptive objective
     adaptive_weight: str = "level_set"  # "level_set": 2 min(P, 1 - P) | "stiff": P (cell_weights)

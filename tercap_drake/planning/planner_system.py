@@ -42,7 +42,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.locomotion.gait import GaitConfig, planar_pose
 from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.messages import Message, Path, StiffnessMap
@@ -55,7 +55,7 @@ class PlannerSystemConfig:
     """Planner stage: which planner, its settings, and the system's timing."""
     kind: str = "adaptive"         # cmaes | adaptive | lawnmower | waypoints (adaptive: the main job's)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
-    rate_hz: float = field(10.0, rule="positive")          # update rate (distance bookkeeping, consumption check)
+    rate_hz: float = field(10.0, rule="positive", max=MAX_RATE_HZ)          # update rate (distance bookkeeping, consumption check)
     end_tolerance: float = field(0.25, rule="positive")    # [m] last node this close: plan the next path (> one step)
     travel_deadband: float = field(0.02, rule="non-negative")  # [m] smallest move added to the distance walked
     waypoints: list[list[float]] = dataclasses.field(default_factory=list)  # [x, y, yaw] in M

@@ -155,8 +155,41 @@ def _err(label, where, msg):
     raise ConfigError(f"{label}: {where}: {msg}")
 
 
+#: The most cells the map grid (arena plus margins, at arena.resolution) may have: the GP map keeps
+#: a mean and a std per cell and leg, the planner scores every cell. 250 000 cells is a 25 m x 25 m
+#: arena at the thesis' 0.05 m (the thesis' arena: 96 x 96 cells); a 300 m arena would need 36 M.
+MAX_MAP_CELLS = 250_000
+#: [m] the widest floor border around the arena
+MAX_FLOOR_MARGIN = 100.0
+
+# The material presets' rules (models/materials.yaml obeys them; a scenario's overrides must too).
+MATERIAL_RULES = {
+    "hydroelastic_modulus": ("positive", lambda v: v > 0),
+    "point_stiffness": ("positive", lambda v: v > 0),
+    "dissipation": ("non-negative", lambda v: v >= 0),
+    "friction": ("non-negative", lambda v: v >= 0),
+    "relaxation_time": ("non-negative", lambda v: v >= 0),
+}
+
+
+def validate_material(m: Material, where: str, label: str) -> None:
+    """A material obeys the presets' rules: finite, positive modulus and point stiffness,
+    non-negative dissipation, friction and relaxation time, a colour of 4 numbers (r, g, b, a) in [0, 1]."""
+    for name, (rule, ok) in MATERIAL_RULES.items():
+        v = getattr(m, name)
+        if not (np.isfinite(v) and ok(v)):
+            _err(label, f"{where}.{name}", f"must be finite and {rule}, got {v!r}")
+    if len(m.color) != 4 or not all(np.isfinite(c) and 0 <= c <= 1 for c in m.color):
+        _err(label, f"{where}.color", f"expected [r, g, b, a] in [0, 1], got {m.color}")
+
+
 def validate_scenario(sc: Scenario, label: str = "<scenario>") -> None:
+    from tercap_drake.config import nonfinite_keys
+    for key, bad in nonfinite_keys(sc):  # NaN or inf anywhere (a NaN patch centre was ignored)
+        _err(label, key, f"must be a finite number, got {bad!r}")
     table = resolve_materials(sc)
+    for name in sc.materials:
+        validate_material(table[name], f"materials.{name}", label)
     known = ", ".join(sorted(table))
     a = sc.arena
     if len(a.size) != 2 or min(a.size) <= 0:
@@ -165,6 +198,13 @@ def validate_scenario(sc: Scenario, label: str = "<scenario>") -> None:
         _err(label, "arena.resolution", f"must be positive and smaller than the arena, got {a.resolution}")
     if a.margin < 0:
         _err(label, "arena.margin", f"must not be negative, got {a.margin}")
+    cells = round((a.size[0] + 2 * a.margin) / a.resolution) * round((a.size[1] + 2 * a.margin) / a.resolution)
+    if cells > MAX_MAP_CELLS:
+        _err(label, "arena", f"a map grid of {cells:.3g} cells ({a.size[0]:g} x {a.size[1]:g} m, margin "
+                             f"{a.margin:g} m, resolution {a.resolution:g} m) is more than {MAX_MAP_CELLS} cells "
+                             f"(e.g. 25 m x 25 m at 0.05 m): use a smaller arena or a coarser arena.resolution")
+    if not 0 <= sc.floor_margin <= MAX_FLOOR_MARGIN:
+        _err(label, "floor_margin", f"must be in 0 .. {MAX_FLOOR_MARGIN:g} m, got {sc.floor_margin}")
     if sc.layer_thickness <= 0:
         _err(label, "layer_thickness", f"must be positive, got {sc.layer_thickness}")
     if sc.default_material not in table:

@@ -38,7 +38,7 @@ from tercap_drake.robot import scenario as scn
 class SimConfig:
     """Physics settings. Defaults are the fastest whose foot sinkage on every preset stays
     within 10% of a fine reference (benchmarks/contact_settings.py)."""
-    time_step: float = field(0.004, rule="positive")
+    time_step: float = field(0.004, rule="positive", max=0.1)
     discrete_contact_approximation: str = "lagged"   # lagged | sap | similar
     contact: terrain.ContactConfig = dataclasses.field(default_factory=terrain.ContactConfig)
     kp: list[float] = field(factory=lambda: list(daisy_model.DEFAULT_KP), rule="non-negative")
