@@ -80,36 +80,36 @@ _SWING = tuple(np.isin(np.arange(d.NUM_LEGS), t) for t in d.TRIPODS)
 class GaitConfig:
     period: float = field(1.5, rule="positive", max=60.0)            # T: full gait cycle [s] (both tripods swing once)
     dt: float = field(1.0 / 240.0, rule="positive", max=0.1)        # control period [s]
-    double_support: float = field(0.75, rule="non-negative")     # weight-shift time after each swing, all feet down [s]
-    shift_height: float = field(0.03, rule="non-negative")       # touch-down height above the stance height [m]
-    lift_height: float = field(0.07, rule="positive")        # how far the unloading tripod rises in the weight shift [m]
-    clearance: float = field(0.06, rule="non-negative")          # c: swing apex above the stance height [m]
-    k_px: float = field(1.0, rule="positive")                # step gain (eq. 13)
-    k_ptheta: float = field(1.0, rule="positive")            # turn gain (eq. 14)
-    max_step: float = field(0.15, rule="positive")           # largest body translation per half cycle [m]
-    max_turn: float = field(0.3, rule="positive")            # largest body rotation per half cycle [rad]
-    stance_radius: float = field(d.NOMINAL_STANCE_RADIUS, rule="positive")
-    body_height: float = field(d.NOMINAL_BODY_HEIGHT, rule="positive")
-    position_tolerance: float = field(0.02, rule="positive")   # a node is reached within this distance [m]
-    heading_tolerance: float = field(0.03, rule="positive")    # ... and this heading error [rad]
-    start_delay: float = field(0.5, rule="non-negative")           # stand this long first so the body settles [s]
+    double_support: float = field(0.75, rule="non-negative", max=60.0)     # weight-shift time after each swing, all feet down [s]
+    shift_height: float = field(0.03, rule="non-negative", max=1.0)       # touch-down height above the stance height [m]
+    lift_height: float = field(0.07, rule="positive", max=1.0)        # how far the unloading tripod rises in the weight shift [m]
+    clearance: float = field(0.06, rule="non-negative", max=1.0)          # c: swing apex above the stance height [m]
+    k_px: float = field(1.0, rule="positive", max=100.0)                # step gain (eq. 13)
+    k_ptheta: float = field(1.0, rule="positive", max=100.0)            # turn gain (eq. 14)
+    max_step: float = field(0.15, rule="positive", max=10.0)           # largest body translation per half cycle [m]
+    max_turn: float = field(0.3, rule="positive", max=10.0)            # largest body rotation per half cycle [rad]
+    stance_radius: float = field(d.NOMINAL_STANCE_RADIUS, rule="positive", max=10.0)
+    body_height: float = field(d.NOMINAL_BODY_HEIGHT, rule="positive", max=10.0)
+    position_tolerance: float = field(0.02, rule="positive", max=10.0)   # a node is reached within this distance [m]
+    heading_tolerance: float = field(0.03, rule="positive", max=10.0)    # ... and this heading error [rad]
+    start_delay: float = field(0.5, rule="non-negative", max=3600.0)           # stand this long first so the body settles [s]
     # Shift phase from which landing feet still in the air reach down while the shift waits; the
     # stance tripod's 7 cm rise then still takes at least 0.3 s: compressed into 0.15 s (0.8) the
     # legs' deceleration read 9-12 N in the observer, a phantom touch-down on planks.
-    lift_wait: float = field(0.6, rule="non-negative")
+    lift_wait: float = field(0.6, rule="non-negative", max=60.0)
     # A landing foot that is not down by lift_wait reaches further at probe_speed, up to
     # probe_depth below its target, while the weight shift waits, so the stance tripod only rises
     # once all six feet are down (the EFSM's WAS -> TKO needs sum(B) = 6, Table 4).
-    probe_speed: float = field(0.05, rule="non-negative")          # [m/s]
-    probe_depth: float = field(0.05, rule="non-negative")          # [m]
+    probe_speed: float = field(0.05, rule="non-negative", max=10.0)          # [m/s]
+    probe_depth: float = field(0.05, rule="non-negative", max=1.0)          # [m]
     # A foot that touched stops within this time [s]: 4 ms is one tick, i.e. at once. With 20 ms
     # a foot landing on a plank, centimetres above where the swing expected the ground, kept
     # pressing and lifted the body off a mattress stance foot (16 of 22 EFSM misses on the
     # mixed-terrain lawnmower); 90 s there: efsm_complete_fraction 0.975 -> 1.0.
-    probe_stop: float = field(0.004, rule="non-negative")
+    probe_stop: float = field(0.004, rule="non-negative", max=60.0)
     # With the force estimate F_B connected, a landing foot counts as down once it carries this
     # much (not at the first light contact, which rests right at the contact threshold) [N].
-    touch_force: float = field(15.0, rule="positive")
+    touch_force: float = field(15.0, rule="positive", max=1e5)
 
     @property
     def swing_points(self) -> int:

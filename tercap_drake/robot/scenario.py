@@ -198,7 +198,7 @@ def validate_scenario(sc: Scenario, label: str = "<scenario>") -> None:
         _err(label, "arena.resolution", f"must be positive and smaller than the arena, got {a.resolution}")
     if a.margin < 0:
         _err(label, "arena.margin", f"must not be negative, got {a.margin}")
-    cells = round((a.size[0] + 2 * a.margin) / a.resolution) * round((a.size[1] + 2 * a.margin) / a.resolution)
+    cells = float(np.round((a.size[0] + 2 * a.margin) / a.resolution) * np.round((a.size[1] + 2 * a.margin) / a.resolution))
     if cells > MAX_MAP_CELLS:
         _err(label, "arena", f"a map grid of {cells:.3g} cells ({a.size[0]:g} x {a.size[1]:g} m, margin "
                              f"{a.margin:g} m, resolution {a.resolution:g} m) is more than {MAX_MAP_CELLS} cells "
