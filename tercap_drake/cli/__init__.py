@@ -77,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     from tercap_drake.runs.records import unlock_all
+    from tercap_drake.runs.run import Terminated, on_sigterm
+    import signal
+    import threading
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         return int(_load(args.command).run(args) or 0)
     except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take
@@ -87,11 +91,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tercap {args.command}: error: cannot write the outputs: {where}{e.strerror or e}"
               " (everything written before is kept)", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"tercap {args.command}: interrupted; data written so far is kept", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:  # outside a run's loop (a run ends by itself with 130 / 143)
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        print(f"tercap {args.command}: interrupted ({name}); data written so far is kept", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
     finally:
         unlock_all()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

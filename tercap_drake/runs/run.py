@@ -44,7 +44,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM (what timeout, CI cancel, systemd and docker stop send), handled as Ctrl-C is."""
 
 
-def _on_sigterm(signum, frame):
+def on_sigterm(signum, frame):
     raise Terminated()
 
 
@@ -267,7 +267,7 @@ class Run:
         import threading
         previous = None
         if threading.current_thread() is threading.main_thread():
-            previous = signal.signal(signal.SIGTERM, _on_sigterm)
+            previous = signal.signal(signal.SIGTERM, on_sigterm)
         try:
             while t < duration - 1e-9:
                 t = min(duration, t + spec.sample_period)
