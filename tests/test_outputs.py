@@ -31,9 +31,18 @@ def test_two_writers_of_one_json_file_never_collide(tmp_path):
     target = tmp_path / "metrics.json"
     procs = [subprocess.Popen([sys.executable, "-c", WRITER, str(target), name], cwd=ROOT,
                               stderr=subprocess.PIPE, text=True) for name in ("a", "b")]
+    bad_reads = 0
+    while any(p.poll() is None for p in procs):  # a reader beside them never sees half a file
+        try:
+            json.loads(target.read_text())
+        except FileNotFoundError:
+            pass  # before the first rename
+        except ValueError:
+            bad_reads += 1
     for p in procs:
         _, err = p.communicate(timeout=120)
         assert p.returncode == 0, err
+    assert bad_reads == 0
     assert json.loads(target.read_text())["k"] == 299
     assert sorted(f.name for f in tmp_path.iterdir()) == ["metrics.json"]  # no temporary left
 

@@ -187,3 +187,15 @@ def test_a_full_disk_mid_run_is_one_line_and_keeps_what_was_written(walk_log, tm
     m = json.loads((out / "metrics.json").read_text())
     assert "No space left on device" in m["error"] and (out / "map.npz").exists()
     assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
+
+
+def test_a_log_header_with_a_bad_config_is_one_line_naming_the_file(walk_log, tmp_path, capsys):
+    lines = log_lines(walk_log)
+    for config, needle in (([1, 2], "config: expected a mapping"), ({"gait": {"period": 1e308}}, "gait.period"),
+                           ({"perception": 3}, "perception")):
+        h = json.loads(lines[0])
+        h["config"] = config
+        bad = write_lines(tmp_path / "h.jsonl", [json.dumps(h), *lines[1:]])
+        assert tercap(["replay", str(bad), "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"{bad}:1 (header)" in err and needle in err and "\n" not in err

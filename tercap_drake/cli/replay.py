@@ -29,18 +29,26 @@ def add_arguments(parser) -> None:
 _DERIVED = {"perception": {"extractor": ("half_cycle", "wait_allowance")}}
 
 
-def config_from_log(header: dict, overrides=()):
+def config_from_log(header: dict, overrides=(), label: str = "run log header"):
     from tercap_drake.config import set_key
     from tercap_drake.run_config import RunConfig
     cfg = header.get("config") or {}
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{label}: config: expected a mapping of keys, got {type(cfg).__name__}")
     for section, subs in _DERIVED.items():
         for sub, keys in subs.items():
             for k in keys:
-                cfg.get(section, {}).get(sub, {}).pop(k, None)
-    config = load_typed(RunConfig, text=yaml.safe_dump(cfg), label="run log header config") if cfg else RunConfig()
-    for key, value, label in overrides:
-        set_key(config, key, value, label=label)
-    return config.validate()
+                part = cfg.get(section)
+                part = part.get(sub) if isinstance(part, dict) else None
+                if isinstance(part, dict):
+                    part.pop(k, None)
+    config = load_typed(RunConfig, text=yaml.safe_dump(cfg), label=f"{label} config") if cfg else RunConfig()
+    for key, value, flag in overrides:
+        set_key(config, key, value, label=flag)
+    try:
+        return config.validate()
+    except ConfigError as e:
+        raise ConfigError(f"{label} config: {e}" if not overrides else str(e)) from None
 
 
 def run(args) -> int:
@@ -63,7 +71,8 @@ def run(args) -> int:
         raise ConfigError(f"{path}: the log has no X_MB samples, so foot positions cannot be put in the map frame")
     from tercap_drake.config import parse_assignment
     overrides = [(*parse_assignment(text), "--set") for text in args.overrides]
-    config = load_run_config(args.config, overrides) if args.config else config_from_log(log.header, overrides)
+    config = (load_run_config(args.config, overrides) if args.config
+              else config_from_log(log.header, overrides, label=f"{path}:1 (header)"))
     name = log.header.get("scenario") or ""
     if scenario is None and isinstance(name, str) and name in scn.available_scenarios():
         scenario = scn.load_scenario(name)
