@@ -119,3 +119,26 @@ def test_an_unwritable_out_stops_the_measurement_model_before_it_computes(capsys
     assert tercap(["explore", "--measurement-model", "--out", "/sys/kernel"]) == 2
     err = capsys.readouterr().err.strip()
     assert "--out /sys/kernel: cannot write in the folder" in err and "\n" not in err
+
+
+def test_a_full_disk_under_the_run_log_mid_walk_is_one_line(tmp_path, capsys, monkeypatch):
+    """The run log is written inside Drake's publish events: the OSError still comes out as one
+    line and exit 2, and the other outputs are written (before: two chained tracebacks, no metrics)."""
+    from tercap_drake.hardware_interface import run_log
+    line = run_log.RunLogWriter._line
+    written = []
+
+    def full_after_100_lines(self, obj):
+        if len(written) >= 100:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        written.append(1)
+        line(self, obj)
+    monkeypatch.setattr(run_log.RunLogWriter, "_line", full_after_100_lines)
+    out = tmp_path / "walk"
+    assert tercap(["walk", "--path", "straight", "--length", "0.1", "--duration", "1.0", "--scenario", "mattress",
+                   "--out", str(out), "--log", str(out / "run.jsonl")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("tercap walk: error: cannot write the outputs:") and "run.jsonl" in err
+    assert len((out / "run.jsonl").read_text().splitlines()) == 100
+    m = json.loads((out / "metrics.json").read_text())
+    assert "No space left on device" in m["error"] and (out / "map.png").exists()
