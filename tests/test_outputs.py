@@ -112,6 +112,14 @@ def _read_only(folder) -> bool:
 
 
 @pytest.mark.skipif(not _read_only("/sys/kernel"), reason="needs a folder no one can write (sysfs)")
+def test_an_unwritable_replay_file_is_refused_before_the_walk(tmp_path, capsys, monkeypatch):
+    import tercap_drake.runs.walking as walking
+    monkeypatch.setattr(walking, "run_walk", lambda *a, **k: pytest.fail("walked before checking --replay"))
+    assert tercap(["walk", "--replay", "/sys/kernel/r.html", "--out", str(tmp_path / "o")]) == 2
+    assert "--replay /sys/kernel/r.html: cannot write in /sys/kernel" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not _read_only("/sys/kernel"), reason="needs a folder no one can write (sysfs)")
 def test_an_unwritable_out_stops_the_measurement_model_before_it_computes(capsys, monkeypatch):
     """Before: a read-only --out computed the whole run, then failed with a traceback."""
     import tercap_drake.planning.measurement_model as mm

@@ -83,7 +83,11 @@ def setup(args, flags=()):
     own overrides as (key, value, flag name), applied before validation."""
     scenario = scn.load_scenario(args.scenario)
     config = run_config(args, flags)
-    return scenario, config, make_out_dir(args.out)
+    out = make_out_dir(args.out)
+    replay = getattr(args, "replay", None)
+    if replay and pathlib.Path(replay).parent != pathlib.Path("."):  # (a bare name goes into --out)
+        check_writable_file(replay, "--replay")  # now, not after the whole run
+    return scenario, config, out
 
 
 def make_out_dir(path, flag: str = "--out") -> pathlib.Path:
