@@ -55,17 +55,20 @@ class SignalShield:
     restores the previous handlers and interrupts, as an escape hatch. Main thread only
     (:meth:`take` returns None elsewhere, where Python delivers no signals anyway)."""
 
-    def __init__(self):
+    def __init__(self, sigterm=None):
         import signal
         self.received: list[int] = []
-        self._previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        self._previous = {signal.SIGINT: signal.getsignal(signal.SIGINT),
+                          signal.SIGTERM: sigterm if sigterm is not None else signal.getsignal(signal.SIGTERM)}
         for s in self._previous:
             signal.signal(s, self._defer)
 
     @classmethod
-    def take(cls):
+    def take(cls, sigterm=None):
+        """The shield (None outside the main thread); ``sigterm``: the SIGTERM handler to restore
+        on release, if not the one installed now."""
         import threading
-        return cls() if threading.current_thread() is threading.main_thread() else None
+        return cls(sigterm) if threading.current_thread() is threading.main_thread() else None
 
     def _defer(self, signum, frame):
         import signal
@@ -305,11 +308,16 @@ class Run:
         except OSError as e:  # an output that cannot be written (a full disk): stop, keep what is written
             self._write_error = e
             error = f"cannot write the outputs at t = {simulator.get_context().get_time():.3f} s: {e}"
-        finally:
+        except BaseException:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
-            if self._shield is None:  # from here to the end of finish(), a signal waits for the writes
-                self._shield = SignalShield.take()
+            raise
+        # From here to the end of finish() (or close()) a signal waits for the writes; the shield
+        # takes over from the loop's SIGTERM handler with no gap and restores the one the run found.
+        if self._shield is None:
+            self._shield = SignalShield.take(sigterm=previous)
+        elif previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
                        "fell": fell, "error": error, "interrupted": interrupted, "signal": signal_name}
         return self.timing
