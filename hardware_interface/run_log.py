@@ -200,7 +200,10 @@ def _numbers(x, size):
         return "not a list of numbers"
     if len(x) != size:
         return f"{len(x)} numbers, expected {size}"
-    return np.array(x, float)
+    try:
+        return np.array([float(e) for e in x], float)
+    except OverflowError:  # an integer beyond float64 (JSON allows any number of digits)
+        return "a number beyond float64"
 
 
 def check_sample(rec: dict, t_prev: float | None, *, allow_nonfinite: bool = False):
@@ -212,8 +215,12 @@ def check_sample(rec: dict, t_prev: float | None, *, allow_nonfinite: bool = Fal
     missing = [k for k in ("t", *FIELDS) if k not in rec]
     if missing:
         return "missing_field", f"no {', '.join(missing)}"
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
-        return "bad_time", f"t = {t!r} is not a finite time >= 0"
+    try:
+        ok = not isinstance(t, bool) and isinstance(t, (int, float)) and math.isfinite(float(t)) and t >= 0
+    except OverflowError:
+        ok = False
+    if not ok:
+        return "bad_time", f"t = {t if not isinstance(t, int) or abs(t) < 10 ** 20 else 'a huge integer'} is not a finite time >= 0"
     if t_prev is not None and not t > t_prev:
         return "out_of_order", f"t = {t!r} is not after the previous sample's {t_prev!r}"
     if t - (0.0 if t_prev is None else t_prev) > MAX_TIME_STEP:
@@ -283,7 +290,7 @@ def read_run_log(path, *, repair: bool = False, allow_nonfinite: bool = False) -
             if reason:
                 bad(i, reason, detail)
                 continue
-            t_prev = float(rec["t"])
+            t_prev = float(rec["t"])  # (checked: a finite float64)
             samples.append({**detail, "t": t_prev})
         elif kind == "event":
             events.append(rec)

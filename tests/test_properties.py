@@ -155,7 +155,7 @@ def tiny_log_lines(tmp_path, n=12):
 def damage(draw, lines):
     body = lines[1:]
     for _ in range(draw(st.integers(0, 6))):
-        op = draw(st.sampled_from(["swap", "dup", "nan", "drop_field", "junk", "big_t", "shape", "delete"]))
+        op = draw(st.sampled_from(["swap", "dup", "nan", "drop_field", "junk", "big_t", "shape", "delete", "value"]))
         if not body:
             break
         i = draw(st.integers(0, len(body) - 1))
@@ -179,9 +179,11 @@ def damage(draw, lines):
             elif op == "drop_field":
                 rec.pop(draw(st.sampled_from(["t", *FIELDS])), None)
             elif op == "big_t":
-                rec["t"] = draw(st.sampled_from([1e9, -1.0, float("nan"), "0.1", True, 1e308]))
+                rec["t"] = draw(st.sampled_from([1e9, -1.0, float("nan"), "0.1", True, 1e308, 10 ** 400, None]))
             elif op == "shape" and isinstance(rec.get("q"), list):
                 rec["q"] = rec["q"][:draw(st.integers(0, 17))]
+            elif op == "value" and isinstance(rec.get("v"), list) and rec["v"]:
+                rec["v"][0] = draw(st.sampled_from([10 ** 400, "1", None, [1.0], True]))
             body[i] = json.dumps(rec)
     return [lines[0], *body]
 
