@@ -189,6 +189,8 @@ def test_a_file_that_is_not_a_mapping_says_so_once(tmp_path):
     ("mapping.length_scale=1e300", "mapping.length_scale: must be at most 100"),
     ("perception.efsm.rate_hz=1e308", "perception.efsm.rate_hz: must be at most 10000"),
     ("planner.planner.seed=4294967296", "planner.planner.seed: must be at most 4294967295"),
+    ("gait.double_support=1e305", "gait.double_support: must be at most 60"),
+    ("mapping.threads=1099511627776", "mapping.threads: must be at most 256"),
 ])
 def test_values_that_crashed_later_are_refused_first(setting, needle, tmp_path, capsys, monkeypatch):
     """Before: each passed validation and crashed in the run with a traceback (exit 1)."""

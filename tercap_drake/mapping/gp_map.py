@@ -157,7 +157,7 @@ class GpMapConfig:
     per_leg: bool = True                       # one GP per leg (thesis); False: one GP, all legs
     combine: str = "bcm"                       # per-leg combination: "bcm" or "equal" (thesis)
     rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)                     # mapper update rate
-    threads: int = field(2, rule="at least 1")                           # threads for the grid update (1 = none)
+    threads: int = field(2, rule="at least 1", max=256)                           # threads for the grid update (1 = none)
     latency: float | None = None               # heap: None applies all queued each tick, else
                                                # only those with time <= now - latency
     cutoff_tol: float = field(1e-12, rule="non-negative")                  # kernel cut-off (relative); 0 = dense, no cut-off

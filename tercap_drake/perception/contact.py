@@ -48,7 +48,7 @@ class ContactConfig:
     # Contact ends only after this many consecutive samples without it (1: at once). A landing
     # foot's estimate can dip for a tick as the leg decelerates on a light first contact; one
     # such dip must not end the footfall (it would start a new sequence at the next tick).
-    release_samples: int = 1
+    release_samples: int = field(1, max=10_000)
     r_c: list[float] = field(factory=lambda: [0.1] * NUM_LEGS, rule="non-negative")
 
     def validate(self) -> None:

@@ -86,8 +86,8 @@ class EfsmConfig:
     rejects it) and the length of the ``footfall_sequences`` outbox."""
     rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
     initial_phase: str = "SWG"
-    max_samples: int = field(2000, rule="at least 1")
-    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")
+    max_samples: int = field(2000, rule="at least 1", max=1_000_000)
+    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1", max=100_000)
 
 
 def opposite_legs(tripods=TRIPODS) -> tuple[tuple[int, ...], ...]:

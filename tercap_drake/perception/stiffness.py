@@ -131,7 +131,7 @@ class StiffnessExtractorConfig:
     stiff_ratio: float = field(3.0, rule="non-negative", unlimited=True)    # a fit failing the gates is kept if K >= this x t_k (0: never)
     max_rse: float = field(35.0, rule="positive", unlimited=True)
     max_mse: float = field(85.0, rule="positive", unlimited=True)
-    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1")
+    outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1", max=100_000)
 
 
 @dataclasses.dataclass

@@ -72,12 +72,12 @@ OBJECTIVES = ("cmaes", "adaptive")
 class PlannerConfig:
     """CMA-ES planner (thesis 7.3 defaults: B 1.5 m, h 0.8 m, n 100, p 10)."""
     objective: str = "cmaes"         # "cmaes" (eq. 12 trace) | "adaptive" (weighted trace)
-    budget: float = 1.5              # B: local path budget [m]
-    horizon: float = 0.8             # h: local end this far along P_g [m]
-    iterations: int = 100            # n: CMA-ES iterations per replan
-    population: int = 10             # p: candidates per iteration
+    budget: float = field(1.5, max=1000.0)     # B: local path budget [m]
+    horizon: float = field(0.8, max=1000.0)    # h: local end this far along P_g [m]
+    iterations: int = field(100, max=100_000)  # n: CMA-ES iterations per replan
+    population: int = field(10, max=10_000)    # p: candidates per iteration
     seed: int = field(1, max=MAX_SEED)  # pycma seed (0 would mean time-based: refused)
-    nodes: int = 3                   # intermediate nodes optimised per local path
+    nodes: int = field(3, max=100)             # intermediate nodes optimised per local path
     sigma0: float = field(0.3, rule="positive")              # initial CMA-ES step, in units of B/2
     penalty_weight: float = field(20.0, rule="non-negative")     # w_p of the budget penalty
     lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
