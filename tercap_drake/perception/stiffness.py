@@ -171,11 +171,9 @@ def save_stiffness_scale(path, t_k, stats=(), source: str = "") -> pathlib.Path:
     data = {"t_k": t_k, "source": str(source),
             "per_leg": [{k: (int(v) if k == "count" else float(v)) for k, v in dataclasses.asdict(s).items()}
                         for s in stats]}
-    p = pathlib.Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text("# TerCAP stiffness scale: per-leg mattress stiffness t_k [N/m] (thesis eq. 9, Table 5)\n"
-                 + yaml.safe_dump(data, sort_keys=False))
-    return p
+    from tercap_drake.runs.records import write_text  # whole or not at all: runs read it at start
+    return write_text(path, "# TerCAP stiffness scale: per-leg mattress stiffness t_k [N/m] (thesis eq. 9, Table 5)\n"
+                      + yaml.safe_dump(data, sort_keys=False))
 
 
 def scale_from_measurements(measurements, source: str = ""):
