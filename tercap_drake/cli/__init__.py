@@ -76,14 +76,29 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 2
+    from tercap_drake.runs.records import unlock_all
+    from tercap_drake.runs.run import Terminated, on_sigterm
+    import signal
+    import threading
+    previous = signal.signal(signal.SIGTERM, on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         return int(_load(args.command).run(args) or 0)
     except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take
         print(f"tercap {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"tercap {args.command}: interrupted; data written so far is kept", file=sys.stderr)
-        return 130
+    except OSError as e:  # an output that cannot be written (disk full, folder gone read-only)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"tercap {args.command}: error: cannot write the outputs: {where}{e.strerror or e}"
+              " (everything written before is kept)", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:  # outside a run's loop (a run ends by itself with 130 / 143)
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        print(f"tercap {args.command}: interrupted ({name}); data written so far is kept", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
+    finally:
+        unlock_all()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

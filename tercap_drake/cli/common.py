@@ -5,7 +5,7 @@ import math
 import pathlib
 import sys
 
-from tercap_drake.config import ConfigError
+from tercap_drake.config import MAX_SEED, ConfigError
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import load_run_config
 
@@ -29,6 +29,21 @@ finite_float = _number(float, math.isfinite, "a finite number")
 unit_float = _number(float, lambda v: 0 <= v <= 1, "in [0, 1]")
 positive_int = _number(int, lambda v: v >= 1, "a positive integer")
 nonneg_int = _number(int, lambda v: v >= 0, "a non-negative integer")
+
+
+def int_up_to(top: int, what: str, low=positive_int):
+    """argparse type: ``low``'s integers up to ``top`` (a seed, or a count that sizes memory or time)."""
+    high = _number(int, lambda v: v <= top, f"at most {top} ({what})")
+
+    def parse(text: str):
+        low(text)
+        return high(text)
+    parse.__name__ = "int"
+    return parse
+
+
+seed_int = int_up_to(MAX_SEED, "a 32-bit seed")
+seed0_int = int_up_to(MAX_SEED, "a 32-bit seed", low=nonneg_int)
 
 
 def add_scenario_arg(parser, default: str) -> None:
@@ -68,19 +83,49 @@ def setup(args, flags=()):
     own overrides as (key, value, flag name), applied before validation."""
     scenario = scn.load_scenario(args.scenario)
     config = run_config(args, flags)
-    return scenario, config, make_out_dir(args.out)
+    out = make_out_dir(args.out)
+    replay = getattr(args, "replay", None)
+    if replay and pathlib.Path(replay).parent != pathlib.Path("."):  # (a bare name goes into --out)
+        check_writable_file(replay, "--replay")  # now, not after the whole run
+    return scenario, config, out
 
 
-def make_out_dir(path) -> pathlib.Path:
-    """The output folder, created if needed; ConfigError (a usage error) if it cannot be."""
+def make_out_dir(path, flag: str = "--out") -> pathlib.Path:
+    """The output folder, created if needed and locked for this run (``FOLDER/.lock`` holds the
+    PID; released when the command ends). ConfigError (a usage error) if it cannot be created or
+    written, or another run holds it: all before any work starts."""
+    from tercap_drake.runs.records import OutDirInUse, lock_out_dir
     out = pathlib.Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
-        raise ConfigError(f"--out {out}: exists and is not a folder") from None
+        raise ConfigError(f"{flag} {out}: exists and is not a folder") from None
     except OSError as e:
-        raise ConfigError(f"--out {out}: cannot create the folder ({e.strerror})") from None
+        raise ConfigError(f"{flag} {out}: cannot create the folder ({e.strerror})") from None
+    try:
+        lock_out_dir(out)
+    except OutDirInUse as e:
+        raise ConfigError(f"{flag} {out}: {e}") from None
+    except OSError as e:  # read-only folder or file system: the lock file is the first write
+        raise ConfigError(f"{flag} {out}: cannot write in the folder ({e.strerror})") from None
     return out
+
+
+def check_writable_file(path, flag: str = "--out") -> pathlib.Path:
+    """An output file that can be written (its folder exists or can be made, and takes files;
+    the path is not a folder), checked before the work: ConfigError otherwise."""
+    import tempfile
+    p = pathlib.Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{flag} {p}: is a folder (give a file name, e.g. {p / 'fit.json'})")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=p.parent).close()
+    except FileExistsError:
+        raise ConfigError(f"{flag} {p}: {p.parent} exists and is not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"{flag} {p}: cannot write in {p.parent} ({e.strerror})") from None
+    return p
 
 
 def run_status(result) -> int:

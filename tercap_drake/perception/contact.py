@@ -29,7 +29,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from tercap_drake.config import field
+from tercap_drake.config import MAX_RATE_HZ, MAX_SEED, field
 from tercap_drake.robot.daisy import NUM_LEGS
 
 _SENSOR_STREAM = 0xC0CA  # separates the sensor's random stream from other seeded sims
@@ -40,7 +40,7 @@ MODES = ("grf", "sensor")
 class ContactConfig:
     """Contact estimator (eqs. 6, 7). Forces in N; sensor thresholds in reading units."""
     mode: str = "grf"
-    rate_hz: float = field(250.0, rule="positive")
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
     f_c: float = field(0.0, rule="non-negative")
     hysteresis: bool = False
     f_on: float = field(5.0, rule="non-negative")
@@ -48,7 +48,7 @@ class ContactConfig:
     # Contact ends only after this many consecutive samples without it (1: at once). A landing
     # foot's estimate can dip for a tick as the leg decelerates on a light first contact; one
     # such dip must not end the footfall (it would start a new sequence at the next tick).
-    release_samples: int = 1
+    release_samples: int = field(1, max=10_000)
     r_c: list[float] = field(factory=lambda: [0.1] * NUM_LEGS, rule="non-negative")
 
     def validate(self) -> None:
@@ -72,8 +72,8 @@ class ContactSensorConfig:
     full_scale: float = field(1.0, rule="positive")
     saturation_force: float = field(20.0, rule="positive")
     noise_std: float = field(0.01, rule="non-negative")
-    rate_hz: float = field(250.0, rule="positive")
-    seed: int = 0
+    rate_hz: float = field(250.0, rule="positive", max=MAX_RATE_HZ)
+    seed: int = field(0, max=MAX_SEED)
 
 
 # --------------------------------------------------------------------------- pure core
@@ -101,6 +101,14 @@ def estimate_contact(config: ContactConfig, signal, previous=None) -> np.ndarray
         return contact_from_grf(fz, previous, f_c=config.f_c, hysteresis=config.hysteresis,
                                 f_on=config.f_on, f_off=config.f_off)
     return contact_from_sensor(signal, config.r_c)
+
+
+def unknown_legs(config: ContactConfig, signal) -> np.ndarray:
+    """Legs whose signal (F_B's normal force, or the sensor reading) is NaN or infinite: their
+    contact is unknown, not 0 (the estimator outputs NaN for them)."""
+    if config.mode == "grf":
+        return ~np.isfinite(np.asarray(signal, float).reshape(NUM_LEGS, 3)[:, 2])
+    return ~np.isfinite(np.asarray(signal, float))
 
 
 def release_after(c_raw, previous, misses, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -176,7 +184,10 @@ class ContactEstimator(LeafSystem):
         c = estimate_contact(self.config, self._u.Eval(context), previous)
         c, misses = release_after(c, previous, context.get_discrete_state(self._misses).value(),
                                   int(self.config.release_samples))
-        state.get_mutable_discrete_state(self._xd).SetFromVector(c.astype(float))
+        unknown = unknown_legs(self.config, self._u.Eval(context))
+        # Non-finite feedback: contact unknown (NaN). The EFSM reads it as no contact, but not as
+        # the foot seen in the air, so a stance resumed after the burst is no landing.
+        state.get_mutable_discrete_state(self._xd).SetFromVector(np.where(unknown, np.nan, c.astype(float)))
         state.get_mutable_discrete_state(self._misses).SetFromVector(misses.astype(float))
 
 
