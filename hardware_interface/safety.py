@@ -104,7 +104,9 @@ class LoopStats:
     def __init__(self, lifetime_s: float):
         self.lifetime_s = lifetime_s
         self.last = None
+        self.first = None
         self.gaps: list[float] = []
+        self.gap_at: list[float] = []  # wall seconds since the first command, at each gap's end
         self.window: list[float] = []
         self.burst_max = 0
         self.skipped = 0
@@ -125,6 +127,9 @@ class LoopStats:
     def sent(self, now: float) -> None:
         if self.last is not None:
             self.gaps.append(now - self.last)
+            self.gap_at.append(now - self.first)
+        else:
+            self.first = now
         self.last = now
         self.window = [t for t in self.window if t > now - BURST_WINDOW_S] + [now]
         self.burst_max = max(self.burst_max, len(self.window))
@@ -135,7 +140,12 @@ class LoopStats:
                 "command_gap_p99_ms": float(np.percentile(g, 99) * 1e3) if g.size else 0.0,
                 "command_gaps_over_lifetime": int(np.sum(g > self.lifetime_s)),
                 "burst_max_commands_per_100ms": int(self.burst_max),
-                "catch_up_ticks_skipped": int(self.skipped)}
+                "catch_up_ticks_skipped": int(self.skipped),
+                "command_gaps_over_20ms": int(np.sum(g > 0.020)),
+                # the five longest, as [seconds since the first command, gap in ms]: to line
+                # them up with the run log's events (a replan, a map update)
+                "command_gaps_longest": [[round(self.gap_at[i], 3), round(float(g[i]) * 1e3, 1)]
+                                         for i in np.argsort(g)[::-1][:5]] if g.size else []}
 
 
 # --------------------------------------------------------------------------- watchdog

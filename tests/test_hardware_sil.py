@@ -73,12 +73,12 @@ def test_odometry_only_says_it_cannot_see_sinkage(tmp_path, capsys):
 def test_software_in_the_loop_explores_with_replans(tmp_path):
     """tercap hardware --sil --path explore: the hardware diagram, unchanged, walks the simulated
     Daisy on the wall clock with the planner handing paths over as they are ready."""
-    budget = "3" if FULL else "1.2"
+    budget = "3" if FULL else "2"  # more than one local path (B = 1.5 m): at least one replan
     out = tmp_path / "sil"
     assert tercap(["hardware", "--sil", "--path", "explore", "--budget-m", budget, "--scenario", "majority_mattress",
                    "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["pose_source"] == "lcm" and m["sil"] and not m["faulted"] and not m["sil_fell"]
     assert m["paths_planned"] >= 2 and m["accepted"] > 0 and m["distance_walked_m"] > 0.8 * float(budget)
-    assert m["command_gaps_over_lifetime"] == 0
+    assert m["command_gaps_over_lifetime"] == 0 and m["sil_limp_ticks"] == 0
     assert 0.0 < m["sil_realtime_factor"] <= 1.05

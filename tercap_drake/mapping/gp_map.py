@@ -547,6 +547,21 @@ class ObservationHeap:
 
 # ---------------------------------------------------------------------- the stiffness map
 
+class GpFieldView(typing.NamedTuple):
+    """A field's observations as a planner reads them (``StiffnessGpMap.planner_view``)."""
+    X: np.ndarray
+    L: np.ndarray
+    alpha: float
+    n: int
+
+
+class GpModelView(typing.NamedTuple):
+    """A light, picklable stand-in for :class:`StiffnessGpMap` in a map snapshot sent to a
+    planner process: ``cfg`` and ``fields`` as the planner objective reads them."""
+    cfg: GpMapConfig
+    fields: tuple
+
+
 class StiffnessGpMap:
     """Per-leg GP stiffness map with a combined layer (thesis 6.2, last paragraph).
 
@@ -635,6 +650,13 @@ class StiffnessGpMap:
         self._cache = (mean, std, leg_mean, leg_std)
         self._cache_version = self.version
         return self._cache
+
+    def planner_view(self) -> "GpModelView":
+        """What a planner reads of this map (per field: the observed points, the Cholesky factor
+        and the jitter; the configuration), without the grid caches: a snapshot sent to a planner
+        process pickles this instead of the live map (with the grids, ~1 MB instead of ~35 MB)."""
+        return GpModelView(self.cfg, tuple(
+            GpFieldView(np.array(f.X[:f.n]), np.array(f.L[:f.n, :f.n]), f.alpha, f.n) for f in self.fields))
 
     def snapshot(self, time: float = 0.0) -> StiffnessMap:
         """The current map as an immutable :class:`StiffnessMap` message; ``model`` is this map

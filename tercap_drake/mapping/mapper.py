@@ -79,6 +79,10 @@ class GpStiffnessMapper(LeafSystem):
             AbstractValue.Make(_MapperMemory(0, prior_map(config, grid))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
         self.DeclareForcedUnrestrictedUpdateEvent(self._update)  # ExecuteForcedEvents: offline use
+        # The first map is built (and its first snapshot drawn) now, not at the first footfall:
+        # inside a 250 Hz loop that first update took ~70 ms, most of a command lifetime.
+        self._prebuilt = StiffnessGpMap(config, grid)
+        self._prebuilt.snapshot()
         self.DeclareAbstractOutputPort(
             "stiffness_map", lambda: AbstractValue.Make(prior_map(config, grid)),
             self.CalcStiffnessMap, prerequisites_of_calc={self.abstract_state_ticket(self._memory)})
@@ -96,7 +100,8 @@ class GpStiffnessMapper(LeafSystem):
         if holder is None:
             if not new:
                 return
-            holder = _GpHolder(StiffnessGpMap(self.config, self.grid))
+            gp, self._prebuilt = self._prebuilt, None  # (a second context builds its own)
+            holder = _GpHolder(gp if gp is not None and gp.n_obs == 0 else StiffnessGpMap(self.config, self.grid))
         for m in new:
             holder.map.push_measurement(m)
         if new:

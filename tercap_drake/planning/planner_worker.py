@@ -10,7 +10,7 @@ paths wherever it runs:
 * ``thread``: in one worker thread of this process (numpy releases the GIL only in parts of the
   objective, so the control loop's Python stages and the replan take turns);
 * ``process``: in one worker process (spawned, so it shares nothing with the simulator; the map
-  snapshot travels by pickle, ~0.5 MB). The measured choice for a 2-core machine: the replan runs
+  snapshot travels by pickle, its grids and the GP reduced to observations and factor: ~1 MB). The measured choice for a 2-core machine: the replan runs
   on the other core (benchmarks/walking.py).
 
 ``submit`` returns a :class:`concurrent.futures.Future` of ``(out, seconds)``: the core's answer
@@ -51,8 +51,21 @@ class CoreSpec:
                             self.waypoints)
 
 
+#: The worker process's nice value: a replan yields the CPU to the control loop (and, in
+#: software in the loop, to the plant's process) whenever they compete for a core. Measured with
+#: ``tercap hardware --sil --path explore`` on 2 cores, where the replan, the loop and the plant
+#: are three busy processes: see docs/commands/hardware.md.
+WORKER_NICENESS = 10
+
+
 def _init_worker(spec: CoreSpec) -> None:
     global _CORE
+    import os
+    import signal
+    # Ctrl-C reaches the whole process group: the owner handles it and shuts this worker down
+    # (a KeyboardInterrupt here would only print a traceback from the pool's queue).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(WORKER_NICENESS)
     # One BLAS thread: the objective's matrices are small, and OpenBLAS threads that spin while
     # they wait would take the core the simulation runs on (measured: closed loop RTF 1.02
     # with, 1.30 without).
@@ -72,6 +85,15 @@ def _timed(core, smap, start, walked):
 
 def _next_path_in_worker(smap, start, walked):
     return _timed(_CORE, smap, start, walked)
+
+
+def _light(smap):
+    """The snapshot with its live GP replaced by what a planner reads of it: pickling the live
+    map (its grid caches, ~35 MB) held the control loop's GIL for ~65 ms at every replan."""
+    model = getattr(smap, "model", None)
+    if model is None or not hasattr(model, "planner_view"):
+        return smap
+    return dataclasses.replace(smap, model=model.planner_view())
 
 
 class Replanner:
@@ -105,7 +127,7 @@ class Replanner:
             return f
         if self.worker == "thread":
             return self._pool.submit(_timed, self.core, smap, start, walked)
-        return self._pool.submit(_next_path_in_worker, smap, start, walked)
+        return self._pool.submit(_next_path_in_worker, _light(smap), start, walked)
 
     def close(self) -> None:
         if self._pool is not None:

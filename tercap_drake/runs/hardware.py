@@ -78,7 +78,8 @@ def run_hardware(group, scenario, config, *, path=None, planner: bool = False, d
                "log": str(spec.log_path) if spec.log_path else None,
                "pose_source": config.perception.localisation,
                **{k: status[k] for k in ("command_gap_max_ms", "command_gap_p99_ms", "command_gaps_over_lifetime",
-                                         "burst_max_commands_per_100ms", "catch_up_ticks_skipped")}}
+                                         "burst_max_commands_per_100ms", "catch_up_ticks_skipped",
+                                         "command_gaps_over_20ms", "command_gaps_longest")}}
     if run.pipe.planner is not None:
         pctx = run.pipe.planner.GetMyContextFromRoot(run.simulator.get_context())
         pstatus = run.eval(run.pipe.planner, "planner_status")

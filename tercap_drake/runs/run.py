@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import gc
 import math
 import pathlib
 import subprocess
@@ -258,6 +259,10 @@ class Run:
         spec, pipe = self.spec, self.pipe
         simulator = pipe.simulator
         simulator.Initialize()
+        # Everything built so far lives as long as the run: keep it out of the collector's full
+        # passes (a gen-2 collection over Drake's, scikit-learn's and our objects took ~0.1 s,
+        # a stall longer than a command lifetime in a 250 Hz loop).
+        gc.freeze()
         if spec.realtime_rate > 0:
             simulator.ResetStatistics()  # pace from now (Initialize reads the first feedback), no catch-up
         pipe.start_recording()
