@@ -15,15 +15,30 @@ A bare simulation (robot and a command source) for experiments and benchmarks::
     pipe.Build()
 """
 
+import logging
+
 from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role
 
 from tercap_drake.diagrams.pipeline import AddZeroFeedforward, Pipeline
 from tercap_drake.robot import sim_robot
 
 
-def make_meshcat() -> Meshcat:
-    """Drake's Meshcat bound to localhost only (the default would listen on every interface)."""
-    return Meshcat(MeshcatParams(host="localhost"))
+def make_meshcat(announce: bool = False) -> Meshcat:
+    """Drake's Meshcat bound to localhost only (the default would listen on every interface).
+
+    Drake logs "Meshcat listening for connections at ..." (INFO, logger ``drake``) when it starts
+    one; unless ``announce``, that line is held back (the level of the ``drake`` logger is raised
+    to WARNING while the server starts, then restored), since a Meshcat made only to record a
+    replay has no viewer to tell about. Whoever shows it live says where (``web_url()``)."""
+    drake = logging.getLogger("drake")
+    level = drake.level
+    if not announce and drake.getEffectiveLevel() < logging.WARNING:
+        drake.setLevel(logging.WARNING)  # pydrake passes this on to Drake's C++ logger
+    try:
+        return Meshcat(MeshcatParams(host="localhost"))
+    finally:
+        if drake.level != level:
+            drake.setLevel(level)
 
 
 def AddSimulatedDaisy(pipe: Pipeline, scenario, sim_config, *, publish_period: float = 1.0 / 32.0):

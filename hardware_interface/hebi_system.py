@@ -41,7 +41,7 @@ from tercap_drake.hardware_interface.safety import FaultEvent, HardwareStartupEr
 from tercap_drake.robot import daisy
 from tercap_drake.config import ConfigError
 
-_log = logging.getLogger(__name__)
+_log = logging.getLogger("tercap.hardware")
 N = daisy.NUM_JOINTS
 
 

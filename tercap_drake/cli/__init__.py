@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from tercap_drake.cli import console
+
 from tercap_drake.config import ConfigError
 from tercap_drake.robot.daisy import UnreachableTargetError
 
@@ -68,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in COMMANDS:
         p = sub.add_parser(name, help=HELP[name], description=HELP[name],
                            formatter_class=_DefaultsFormatter)
+        console.add_verbosity_args(p)
         if name == chosen:
             _load(name).add_arguments(p)
     args = parser.parse_args(argv)
@@ -76,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 2
+    console.configure_logging(args.verbose, args.quiet)
     try:
         return int(_load(args.command).run(args) or 0)
     except (ConfigError, UnreachableTargetError) as e:  # bad input, or a posture the legs cannot take

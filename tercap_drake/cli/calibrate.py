@@ -1,7 +1,5 @@
 """``tercap calibrate``: rebuild the per-leg stiffness scale t_k (thesis 5.4.4, Table 5)."""
 
-import sys
-
 from tercap_drake.cli import common
 from tercap_drake.perception.stiffness import installed_scale_file
 
@@ -54,7 +52,7 @@ def run(args) -> int:
     targets = ([installed_scale_file()] if args.install else []) + ([args.scale_out] if args.scale_out else [])
     if problem:  # the scale the pipeline loads is kept as it was
         kept = ", ".join(map(str, targets)) or "the scale the pipeline loads"
-        print(f"tercap calibrate: error: {problem}; {kept} left unchanged", file=sys.stderr)
+        common.log.error("no scale: %s; %s left unchanged", problem, kept)
         return 1
     for target in targets:
         print(f"stiffness scale: {write_scale(target, result)}")

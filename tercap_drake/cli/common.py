@@ -1,13 +1,15 @@
 """Shared pieces of the ``tercap`` sub-commands: common flags, output folders."""
 
 import argparse
+import logging
 import math
 import pathlib
-import sys
 
 from tercap_drake.config import ConfigError
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import load_run_config
+
+log = logging.getLogger("tercap")
 
 
 def _number(kind, test, what):
@@ -85,22 +87,24 @@ def make_out_dir(path) -> pathlib.Path:
 
 def run_status(result) -> int:
     """Exit status of a run (a RunResult): 1 if the robot fell or the simulation failed (the
-    error is printed on stderr; everything measured until then was written), 130 after Ctrl-C,
-    else 0."""
+    error is logged; everything measured until then was written), 130 after Ctrl-C, else 0."""
     m = result.metrics
     if m.get("error"):
-        print(f"error: {m['error']} (everything measured until then is written above)", file=sys.stderr)
+        log.error("%s (everything measured until then is written above)", m["error"])
+    if m.get("fell"):
+        log.error("the robot fell at t = %.2f s (everything measured until then is written above)", m.get("sim_time_s", float("nan")))
     if m.get("interrupted"):
-        print("interrupted: everything measured until then is written above", file=sys.stderr)
+        log.warning("interrupted: everything measured until then is written above")
     return result.status
 
 
 def meshcat_if_asked(args):
     if getattr(args, "meshcat", False) or getattr(args, "replay", None):
         from tercap_drake.diagrams.simulation import make_meshcat
-        m = make_meshcat()
-        if getattr(args, "meshcat", False):
-            print(f"Meshcat: {m.web_url()}", flush=True)
+        live = getattr(args, "meshcat", False)
+        m = make_meshcat(announce=False)  # (Drake's own "listening" line: not for a replay-only scene)
+        if live:
+            log.info("Meshcat: %s (open it in a browser to watch the run)", m.web_url())
         return m
     return None
 

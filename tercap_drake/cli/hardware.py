@@ -75,11 +75,11 @@ def run(args) -> int:
     sil = None
     if args.imitation:
         group = make_imitation_group()
-        print("hardware: hebi-py imitation group (18 modules, commands echoed as feedback, no physics)")
+        common.log.info("hardware: hebi-py imitation group (18 modules, commands echoed as feedback, no physics)")
     elif args.sil:
         from tercap_drake.hardware_interface.sil import SilGroup
-        print(f"hardware: software in the loop, the simulated Daisy on '{scenario.name}' (starting its process...)",
-              flush=True)
+        common.log.info("hardware: software in the loop, the simulated Daisy on '%s' (starting its process...)",
+                        scenario.name)
         group = sil = SilGroup(args.scenario, config.sim)
     else:
         try:
@@ -88,14 +88,15 @@ def run(args) -> int:
             print(f"tercap hardware: error: {e}\n  (`tercap hardware --dry-run` lists what the lookup sees; "
                   f"`--imitation` or `--sil` run the same loop without a robot)", file=sys.stderr)
             return 1
-        print(f"hardware: connected to {group.size} modules of family '{hw.family}'")
+        common.log.info("hardware: connected to %d modules of family '%s'", group.size, hw.family)
     source = config.perception.localisation
     if source == "odometry":
-        print("pose source: leg odometry. It assumes stance feet do not move, so stiffness readings cannot see "
-              "sinkage (soft ground reads rigid); feed a tracker's pose over LCM: "
-              "--set perception.localisation=lcm (docs/commands/hardware.md)", file=sys.stderr)
+        common.log.warning("pose source: leg odometry. It assumes stance feet do not move, so stiffness readings "
+                           "cannot see sinkage (soft ground reads rigid); feed a tracker's pose over LCM: "
+                           "--set perception.localisation=lcm (docs/commands/hardware.md)")
     else:
-        print(f"pose source: {source} ({config.perception.lcm_pose.channel} on {config.perception.lcm_pose.url})")
+        common.log.info("pose source: %s (%s on %s)", source, config.perception.lcm_pose.channel,
+                        config.perception.lcm_pose.url)
     if explore:
         path = None
     elif args.path == "stand":
@@ -115,7 +116,7 @@ def run(args) -> int:
             sil.close()
     m = result.metrics
     if m["interrupted"]:
-        print(f"interrupted ({m.get('signal')}): the robot was sent a hold; the log is kept")
+        common.log.warning("interrupted (%s): the robot was sent a hold; the log is kept", m.get("signal"))
     print(f"ran {m['duration_s']:.1f} s in {m['wall_time_s']:.1f} s wall: {m['commands_sent']} commands, "
           f"effective command rate {m['effective_command_rate_hz']:.1f} Hz (target {hw.rate_hz:.0f} Hz), "
           f"largest gap {m['command_gap_max_ms']:.1f} ms"

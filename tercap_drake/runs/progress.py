@@ -3,19 +3,24 @@
 Stage: runs (no pipeline logic). The commands hand it to a run as its progress callback.
 """
 
+import logging
 import math
 import sys
 import time
+
+log = logging.getLogger("tercap.progress")
 
 
 class SimProgress:
     """Progress over simulated time (or over any count, ``unit``): a tqdm bar on a terminal;
     in a log (stderr not a terminal) one plain line at every tenth of ``total_s``, so a run sent
-    to a file still says how far it is. ``status``, if given, returns a short text (e.g. the
+    to a file still says how far it is: an INFO record of the ``tercap.progress`` logger (the
+    command's log format and ``-q``), or a line written to ``stream`` when one is given. ``status``, if given, returns a short text (e.g. the
     distance walked) shown beside the bar (refreshed at most once a second) and in each line."""
 
     def __init__(self, total_s: float, desc: str, status=None, stream=None, unit: str = "sim s"):
         from tqdm import tqdm
+        self._lines_to = stream  # None: the log
         self._stream = stream or sys.stderr
         self._tty = bool(getattr(self._stream, "isatty", lambda: False)())
         f = ".0f" if unit == "runs" else ".1f"
@@ -40,8 +45,12 @@ class SimProgress:
             while self._next_line <= t:
                 self._next_line += self._step
             extra = f", {self.status()}" if self.status is not None else ""
-            print(f"{self.desc}: {t:{self._fmt}} / {self.total:{self._fmt}} {self.unit} ({100 * t / max(self.total, 1e-9):.0f} %), "
-                  f"{now - self.t0:.0f} s wall{extra}", file=self._stream, flush=True)
+            line = (f"{self.desc}: {t:{self._fmt}} / {self.total:{self._fmt}} {self.unit} "
+                    f"({100 * t / max(self.total, 1e-9):.0f} %), {now - self.t0:.0f} s wall{extra}")
+            if self._lines_to is None:
+                log.info("%s", line)
+            else:
+                print(line, file=self._lines_to, flush=True)
 
     @property
     def done(self) -> float:

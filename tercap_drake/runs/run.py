@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import logging
 import math
 import pathlib
 import subprocess
@@ -36,6 +37,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from tercap_drake.diagrams import pipeline as wiring
 from tercap_drake.runs.records import write_json
+
+_log = logging.getLogger("tercap.run")
 
 SAMPLE_PERIOD = 0.02  # [s] how often a run reads the diagram (trajectory, footfalls, progress, stop)
 
@@ -222,7 +225,11 @@ class Run:
         half = (spec.config.gait.half_cycle_ticks * spec.config.gait.dt) if pipe.gait is not None else 0.0
         t = simulator.get_context().get_time()
         wall0 = time.time()
+        _log.info("%s: %s robot%s, up to %.1f s%s", spec.name, spec.robot,
+                 f" on {spec.scenario.name}" if getattr(spec.scenario, "name", "") else "", duration,
+                 f", writing to {self.out}" if self.out else "")
         done_since, fell, error, interrupted, signal_name = None, False, None, False, None
+        ended = "the duration was reached"
         import signal
         import threading
         previous = None
@@ -236,10 +243,12 @@ class Run:
                 except RuntimeError as e:  # a solver or geometry failure inside Drake, a dead worker
                     t = simulator.get_context().get_time()
                     error = f"the simulation failed at t = {t:.3f} s: {e}"
+                    ended = "the simulation failed"
                     break
                 s = self.recorder.sample()
                 if spec.robot == "sim" and not all(math.isfinite(v) for v in s.pose):
                     error = f"the simulated base pose became non-finite at t = {t:.3f} s"
+                    ended = "the simulation failed"
                     break
                 if self.footfall_log is not None:
                     self.footfall_log.poll()
@@ -249,12 +258,15 @@ class Run:
                     progress(self)
                 if spec.robot == "sim" and self.recorder.fell(s):
                     fell = True
+                    ended = "the robot fell"
                     break
                 if spec.stop is not None and spec.stop(self):
+                    ended = "its stop condition was met"
                     break
                 if spec.stop_when_done and pipe.gait is not None and s.done:
                     done_since = t if done_since is None else done_since
                     if t - done_since >= half:
+                        ended = "the path was done"
                         break
                 else:
                     done_since = None
@@ -262,9 +274,12 @@ class Run:
             interrupted = True  # everything measured so far is written by finish()
             signal_name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
             t = simulator.get_context().get_time()
+            ended = f"it was interrupted ({signal_name})"
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
+        _log.info("%s: ended at t = %.2f s simulated (%.1f s wall): %s", spec.name,
+                 simulator.get_context().get_time(), time.time() - wall0, ended)
         self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
                        "fell": fell, "error": error, "interrupted": interrupted, "signal": signal_name}
         return self.timing
@@ -311,12 +326,12 @@ class Run:
                 files["footfalls.csv"] = out / "footfalls.csv"
             if smap is not None:
                 write_map_outputs(out, smap, self.spec.scenario, self.footfall_log, walked,
-                                  title=map_title or f"GP stiffness map after tercap {self.spec.name}")
+                                  title=map_title or f"Stiffness map after the {self.spec.name} run")
                 files["map.npz"], files["map.png"] = out / "map.npz", out / "map.png"
             if self.spec.scenario is not None and self.footfall_log is not None and walked is not None:
                 from tercap_drake.runs.plots import footfall_map
                 files["footfalls.png"] = footfall_map(out / "footfalls.png", self.spec.scenario, rows, walked,
-                                                      title=footfalls_title or f"Footfalls ({self.spec.name})")
+                                                      title=footfalls_title or f"Footfall stiffness scores ({self.spec.name} run)")
         if self.spec.replay:
             replay = pathlib.Path(self.spec.replay)
             if out and not replay.is_absolute() and replay.parent == pathlib.Path("."):
@@ -324,6 +339,7 @@ class Run:
             written = self.pipe.save_replay(replay)
             if written is not None:
                 files["replay.html"] = written
+                _log.info("replay: %s (%.1f MB)", written, written.stat().st_size / 1e6)
         if out:
             files["metrics.json"] = write_json(out / "metrics.json", metrics)
         log = self.footfall_log
