@@ -1,7 +1,10 @@
 """What the commands say on the console (issue 23): logging, -v / -q, no Meshcat line unless
-asked."""
+asked, and a library that leaves matplotlib's backend alone."""
 
 import logging
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -71,3 +74,16 @@ def test_make_meshcat_holds_back_drakes_listening_line_and_restores_the_level(ca
     assert drake.level == logging.INFO
     make_meshcat(announce=True)
     assert [r for r in caplog.records if "Meshcat listening" in r.getMessage()]
+
+
+def test_importing_the_figures_leaves_the_matplotlib_backend_alone(tmp_path):
+    """A notebook's backend (here svg, as MPLBACKEND would set an inline one) survives importing
+    the package's figure modules and drawing a figure with them."""
+    code = ("import matplotlib; import tercap_drake.runs.plots as p, tercap_drake.mapping.map_io, "
+            "tercap_drake.runs.walking, tercap_drake.runs.exploration, tercap_drake.cli.sweep\n"
+            "fig = p.new_figure((2, 2)); fig.subplots().plot([0, 1]); p.save(fig, 'f.png')\n"
+            "print(matplotlib.get_backend())")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "MPLBACKEND": "svg"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().lower() == "svg" and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"

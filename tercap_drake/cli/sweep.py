@@ -87,11 +87,11 @@ def summarise(rows: list[dict]) -> dict:
 def plot(rows: list[dict], path: pathlib.Path) -> None:
     """Median and IQR band of recall and RMSE against the distance walked, per planner, and the
     mean as a dashed line (recall is quantised per arena: medians of similar planners tie)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+
+    from tercap_drake.runs.plots import new_figure, planner_words, save
+    fig = new_figure((11, 4.6))
+    axes = fig.subplots(1, 2)
     for p in sorted({r["planner"] for r in rows}):
         sel = [r for r in rows if r["planner"] == p]
         marks = sorted({round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) for r in sel})
@@ -105,8 +105,9 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
                 lo.append(np.percentile(v, 25))
                 hi.append(np.percentile(v, 75))
                 dist.append(np.median([float(r["distance_m"]) for r in pts]))
-            line, = ax.plot(dist, med, marker="o", ms=3, label=f"{p} median")
-            ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{p} mean")
+            name = planner_words(p).removeprefix("the ").removesuffix(" planner")
+            line, = ax.plot(dist, med, marker="o", ms=3, label=f"{name} median")
+            ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{name} mean")
             ax.fill_between(dist, lo, hi, color=line.get_color(), alpha=0.2)
     axes[0].set_ylabel("recall of buried objects [-]")
     axes[1].set_ylabel("map RMSE vs ground truth [rho]")
@@ -117,9 +118,7 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     n = len({(r["arena"], r["seed"]) for r in rows})
     fig.suptitle(f"Median (IQR band) and mean (dashed) over {n} arena x seed runs per planner "
                  "(fast measurement model)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save(fig, path, dpi=120)
 
 
 def run(args) -> int:

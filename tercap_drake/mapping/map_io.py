@@ -40,55 +40,100 @@ def _extent(x, y):
     return (x[0] - rx, x[-1] + rx, y[0] - ry, y[-1] + ry)
 
 
+# The figure's path and footfalls: dark with a white halo, so they show on the darkest and the
+# lightest cells of every panel alike.
+PATH_STYLE = {"color": "black", "lw": 1.3, "alpha": 0.9}
+RHO_LABEL = "stiffness score \u03c1 (0 rigid, 1 soft)"
+
+
+def halo(width: float = 3.0):
+    """A white outline for a line or marker (matplotlib path effect)."""
+    from matplotlib import patheffects
+    return [patheffects.withStroke(linewidth=width, foreground="white")]
+
+
+def draw_walked(ax, walked, label: str | None = "walked path (chassis)") -> None:
+    """The walked base path as a dark line with a white halo, its start as a triangle."""
+    w = np.asarray(walked, float)
+    ax.plot(w[:, 0], w[:, 1], "-", label=label, path_effects=halo(), zorder=4, **PATH_STYLE)
+    ax.plot(w[0, 0], w[0, 1], "^", color="black", mfc="white", ms=7, zorder=5,
+            label="start" if label else None)
+
+
 def plot_map_png(path, smap: StiffnessMap, truth_rho=None, footfalls=None, walked=None,
-                 title: str = "", std_max: float | None = None, dpi: int = 110) -> pathlib.Path:
-    """Save a PNG: ground truth rho (if given) | predicted mean | std, side by side.
-
-    ``footfalls``: a dict like :func:`tercap_drake.runs.records.read_footfalls` returns (``x``, ``y``,
-    ``rho``, ``accepted``); accepted ones are drawn coloured by rho, rejected ones as small grey
-    x. ``walked``: optional (N, 2) base path drawn as a line. Axes in metres."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    x, y = np.asarray(smap.x), np.asarray(smap.y)
-    ext = _extent(x, y)
-    panels = []
-    if truth_rho is not None:
-        panels.append(("ground truth", np.asarray(truth_rho), 0.0, 1.0, "truth rho (0 stiff, 1 soft)"))
-    panels.append(("predicted mean", np.asarray(smap.mean), 0.0, 1.0, "mean rho (0 stiff, 1 soft)"))
-    smax = float(std_max if std_max is not None else max(np.max(smap.std), 1e-6))
-    panels.append(("predicted std", np.asarray(smap.std), 0.0, smax, "std [score units]"))
-    fig = Figure(figsize=(5.2 * len(panels), 4.6))
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(panels), squeeze=False)[0]
-    for ax, (name, img, lo, hi, label) in zip(axes, panels):
-        im = ax.imshow(img, origin="lower", extent=ext, vmin=lo, vmax=hi, cmap="viridis",
-                       interpolation="nearest")
-        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=label)
-        ax.set_title(name)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_aspect("equal")
-        if footfalls is not None and name != "predicted std":
-            _draw_footfalls(ax, footfalls)
-        if walked is not None and len(walked):
-            w = np.asarray(walked, float)
-            ax.plot(w[:, 0], w[:, 1], "-", color="white", lw=0.8, alpha=0.8)
-        ax.set_xlim(ext[0], ext[1])
-        ax.set_ylim(ext[2], ext[3])
-    fig.suptitle(title or f"GP stiffness map ({smap.n_obs} observations)")
-    fig.tight_layout()
+                 title: str = "", std_max: float | None = None, dpi: int = 130, draw_truth=None,
+                 arena=None) -> pathlib.Path:
+    """Save :func:`map_figure` as a PNG."""
+    fig = map_figure(smap, truth_rho=truth_rho, footfalls=footfalls, walked=walked, title=title, std_max=std_max,
+                     draw_truth=draw_truth, arena=arena)
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     return path
 
 
-def _draw_footfalls(ax, ff) -> None:
+def map_figure(smap: StiffnessMap, truth_rho=None, footfalls=None, walked=None, title: str = "",
+               std_max: float | None = None, draw_truth=None, arena=None):
+    """A matplotlib Figure: ground truth (if given) | predicted mean | std, side by side.
+
+    The ground-truth panel is ``truth_rho`` as an image (0 stiff .. 1 soft), or, with
+    ``draw_truth(fig, ax)``, whatever that draws (``tercap_drake.runs.plots.map_png`` draws the
+    scenario's materials, buried objects and the floor around the arena apart, with a legend).
+    ``footfalls``: a dict like :func:`tercap_drake.runs.records.read_footfalls` returns (``x``, ``y``,
+    ``rho``, ``accepted``): accepted ones coloured by rho on the truth and mean panels, as dots on
+    the std panel, rejected ones as grey x. ``walked``: optional (N, 2) base path, drawn on every
+    panel. ``arena``: optional (W, H), outlined on the map panels. Axes in metres."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    x, y = np.asarray(smap.x), np.asarray(smap.y)
+    ext = _extent(x, y)
+    panels = []
+    if draw_truth is not None:
+        panels.append(("Ground truth", None, 0.0, 1.0, None, None))
+    elif truth_rho is not None:
+        panels.append(("Ground truth", np.asarray(truth_rho), 0.0, 1.0, "viridis", RHO_LABEL))
+    panels.append(("Map: predicted stiffness score", np.asarray(smap.mean), 0.0, 1.0, "viridis", RHO_LABEL))
+    smax = float(std_max if std_max is not None else max(np.max(smap.std), 1e-6))
+    panels.append(("Map: uncertainty (standard deviation)", np.asarray(smap.std), 0.0, smax, "magma",
+                   "standard deviation of \u03c1"))
+    fig = Figure(figsize=(5.6 * len(panels), 5.4 if draw_truth is None else 6.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for k, (ax, (name, img, lo, hi, cmap, label)) in enumerate(zip(axes, panels)):
+        std_panel = k == len(panels) - 1
+        if img is None:
+            draw_truth(fig, ax)
+        else:
+            im = ax.imshow(img, origin="lower", extent=ext, vmin=lo, vmax=hi, cmap=cmap, interpolation="nearest")
+            fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03, label=label, shrink=0.85)
+            if arena is not None:
+                from matplotlib.patches import Rectangle
+                ax.add_patch(Rectangle((0, 0), arena[0], arena[1], fill=False, edgecolor="0.15", lw=0.9,
+                                       ls="--", zorder=3))
+        ax.set_title(name)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal")
+        if footfalls is not None:
+            _draw_footfalls(ax, footfalls, positions_only=std_panel)
+        if walked is not None and len(walked):
+            draw_walked(ax, walked, label=None)
+        ax.set_xlim(ext[0], ext[1])
+        ax.set_ylim(ext[2], ext[3])
+    import textwrap
+    fig.suptitle(textwrap.fill(title or f"Stiffness map ({smap.n_obs} observations)", 40 * len(panels)), fontsize=13)
+    return fig
+
+
+def _draw_footfalls(ax, ff, positions_only: bool = False) -> None:
     fx, fy = np.asarray(ff["x"], float), np.asarray(ff["y"], float)
     rho = np.asarray(ff["rho"], float)
     acc = np.asarray(ff["accepted"], float) == 1
     ok = acc & np.isfinite(rho)
-    ax.scatter(fx[ok], fy[ok], c=rho[ok], cmap="viridis", vmin=0.0, vmax=1.0, s=9,
-               edgecolors="black", linewidths=0.3)
-    ax.scatter(fx[~acc], fy[~acc], marker="x", s=6, c="0.6", linewidths=0.6)
+    if positions_only:
+        ax.scatter(fx[ok], fy[ok], c="white", s=8, edgecolors="black", linewidths=0.5, zorder=5)
+    else:
+        ax.scatter(fx[ok], fy[ok], c=rho[ok], cmap="viridis", vmin=0.0, vmax=1.0, s=14,
+                   edgecolors="black", linewidths=0.5, zorder=5)
+    ax.scatter(fx[~acc], fy[~acc], marker="x", s=10, c="0.45", linewidths=0.8, zorder=5)

@@ -134,9 +134,10 @@ def format_table(result: dict) -> str:
 
 def plot_scale(path_png, result: dict):
     """Per-leg stiffness distributions next to the thesis' Table 5 means."""
-    from tercap_drake.runs.plots import plt, save
+    from tercap_drake.runs.plots import new_figure, save, words
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig = new_figure((7.5, 4.4))
+    ax = fig.subplots()
     data = [[x.K for x in result["_measurements"] if x.leg == leg and x.accepted and not x.rigid]
             for leg in range(d.NUM_LEGS)]
     ax.boxplot(data, positions=np.arange(d.NUM_LEGS), widths=0.5)
@@ -147,6 +148,6 @@ def plot_scale(path_png, result: dict):
     ax.set_xticks(np.arange(d.NUM_LEGS))
     ax.set_xlabel("leg")
     ax.set_ylabel("regressed stiffness K [N/m]")
-    ax.set_title(f"Stiffness scale on {result['scenario']} ({result['footfalls']} footfalls)")
-    ax.legend(fontsize=8)
+    ax.set_title(f"Per-leg stiffness scale on {words(result['scenario'])} ({result['footfalls']} footfalls)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return save(fig, path_png)

@@ -16,7 +16,7 @@ import numpy as np
 from tercap_drake.mapping import map_scoring
 from tercap_drake.robot import scenario as scn
 from tercap_drake.runs.footfall_log import FootfallLog
-from tercap_drake.runs.plots import footfall_map
+from tercap_drake.runs.plots import footfall_map, planner_words, words
 from tercap_drake.runs.walking import write_map_outputs
 
 
@@ -67,9 +67,17 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     }
     metrics.update(run.base_metrics())
     metrics.update(score_run(smap, scenario, run.footfall_log))
-    title = f"tercap explore --planner {pc.kind} on {scenario.name}"
-    return run.finish(metrics, map_title=f"{title}: recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}",
-                      footfalls_title=f"Footfalls on {scenario.name} ({pc.kind})")
+    what = f"Exploration of {words(scenario.name)} with {planner_words(pc.kind)}"
+    return run.finish(metrics, map_title=f"{what}: {score_words(metrics)}",
+                      footfalls_title=f"Footfall stiffness scores: {what[0].lower()}{what[1:]}")
+
+
+def score_words(metrics: dict) -> str:
+    """The map's score in words, for a figure title."""
+    n = len(metrics["objects"])
+    found = sum(o["found"] for o in metrics["objects"])
+    objects = (f"{found} of {n} buried object{'s' if n != 1 else ''} found" if n else "no buried objects in the scenario")
+    return f"{objects}, stiff-area overlap (IoU) {metrics['iou_stiff']:.2f}"
 
 
 def walked_m(run) -> float:
@@ -121,11 +129,9 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
             for f in rows:
                 csv.write(f)
         walked = r["poses"][:, :2]
-        write_map_outputs(out, smap, scenario, log, walked,
-                          title=f"tercap explore --measurement-model --planner {pc.kind} on {scenario.name}: "
-                                f"recall {metrics['recall']:.2f}, IoU {metrics['iou_stiff']:.2f}")
-        footfall_map(out / "footfalls.png", scenario, rows, walked,
-                     title=f"Footfalls on {scenario.name} ({pc.kind}, measurement model)")
+        what = f"exploration of {words(scenario.name)} with {planner_words(pc.kind)} (measurement model, no physics)"
+        write_map_outputs(out, smap, scenario, log, walked, title=f"{what[0].upper()}{what[1:]}: {score_words(metrics)}")
+        footfall_map(out / "footfalls.png", scenario, rows, walked, title=f"Footfall stiffness scores: {what}")
         files.update({name: out / name for name in ("footfalls.csv", "map.npz", "map.png", "footfalls.png")})
         files["metrics.json"] = write_json(out / "metrics.json", metrics)
     return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows, measurements=[], sequences=[],

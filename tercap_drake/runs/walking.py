@@ -135,12 +135,14 @@ def walk_metrics(recorder: TrajectoryRecorder, path, start_delay: float) -> dict
 def write_map_outputs(out_dir, smap, scenario, log, walked, title: str) -> None:
     """map.npz and map.png (ground truth | mean | std with the footfalls and the walked path)."""
     from tercap_drake.mapping.map_io import plot_map_png, write_map_npz
-    from tercap_drake.robot import scenario as scn
+    from tercap_drake.runs.plots import map_png
     write_map_npz(out_dir / "map.npz", smap)
     ff = ({k: np.array([r[k] for r in log.rows], float) for k in ("x", "y", "rho", "accepted")}
           if log.rows else None)
-    truth = scn.ground_truth(scenario).rho if scenario is not None else None
-    plot_map_png(out_dir / "map.png", smap, truth_rho=truth, footfalls=ff, walked=walked, title=title)
+    if scenario is not None:
+        map_png(out_dir / "map.png", smap, scenario, footfalls=ff, walked=walked, title=title)
+    else:
+        plot_map_png(out_dir / "map.png", smap, footfalls=ff, walked=walked, title=title)
 
 
 def warmup_time(gait_config) -> float:
@@ -190,11 +192,15 @@ def run_walk(scenario, config, path, *, path_name: str = "", duration: float | N
     metrics.update(walk_metrics(run.recorder, path, config.gait.start_delay))
     if perception:
         metrics["warmup_s"] = warmup
-    title = f"tercap walk --path {path_name} on {scenario.name}"
-    result = run.finish(metrics, map_title=f"GP stiffness map after {title}",
-                        footfalls_title=f"Footfall stiffness on {scenario.name} ({path_name})")
+    from tercap_drake.locomotion.paths import BUILTIN as BUILTIN_PATHS
+    from tercap_drake.runs.plots import words
+    walk = f"a {words(path_name)} path" if path_name in BUILTIN_PATHS else f"the path {path_name}"
+    where = f"{walk} on {words(scenario.name)}"
+    on = f"walking {where}"
+    result = run.finish(metrics, map_title=f"Stiffness map after {on}",
+                        footfalls_title=f"Footfall stiffness scores after {on}")
     if result.out_dir is not None and len(result.trajectory):
         A = result.trajectory
         result.files["top_view.png"] = walk_top_view(result.out_dir / "top_view.png", scenario, path.as_array(),
-                                                     A[:, [1, 2, 6]], title=title)
+                                                     A[:, [1, 2, 6]], title=f"Base path, commanded and walked: {where}")
     return result
