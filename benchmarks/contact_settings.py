@@ -1,5 +1,5 @@
 """Contact settings benchmark: choose the simulation's contact settings by what the pipeline
-reads, and say how fast each is (issue "Physics at real time", item 1).
+reads, and say how fast each is (physics at real time).
 
 Every candidate setting is measured against a fine reference on four things:
 

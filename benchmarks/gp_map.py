@@ -1,4 +1,4 @@
-"""GP stiffness map benchmark (issue: GP stiffness map, item 7).
+"""GP stiffness map benchmark: update time against a scikit-learn refit.
 
 For n = 100, 300, 1000, 2000 observations on the 96 x 96 grid of ``majority_mattress``
 (synthetic lawnmower tripod footfalls, ``map_scoring.lawnmower_observations``), the median time

@@ -59,7 +59,7 @@ ADAPTIVE_WEIGHTS = ("level_set", "stiff")
 def cell_weights(smap: StiffnessMap, cfg, progress: float = 1.0) -> np.ndarray | None:
     """Per-cell weights of the objective (made once per replan): None (all 1) for "cmaes".
 
-    For "adaptive" (the issue's adaptive variant; tmplanner's interest threshold, thesis 8.2's
+    For "adaptive" (the project's adaptive variant; tmplanner's interest threshold, thesis 8.2's
     objective that knows what it looks for), with P = Phi((threshold - mean) / std) the chance
     that a cell's rho is below ``adaptive_threshold``, i.e. stiffer than the majority terrain:
 

@@ -1,7 +1,7 @@
 """Where a planner core runs: in the caller, in a thread, or in a process of its own.
 
 Stage: planning (no Drake). A replan takes 0.5-1 s of CMA-ES; run inside the control loop it
-would stall a 250 Hz robot loop for that long (issue: the real Daisy). A :class:`Replanner` owns
+would stall the real Daisy's 250 Hz robot loop for that long. A :class:`Replanner` owns
 one planner core (the core is stateful: progress along P_g, its replan counter, its random
 stream) and runs its ``next_path`` calls one at a time, in order, so a core gives the same
 paths wherever it runs:

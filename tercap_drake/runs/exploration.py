@@ -86,7 +86,7 @@ def walked_m(run) -> float:
 
 
 def run_explore_measurement_model(scenario, config, *, out_dir=None):
-    """``tercap explore --measurement-model`` (issue 6, fast measurement mode): the same planner
+    """``tercap explore --measurement-model`` (the fast measurement mode): the same planner
     and GP map without the physics. Footholds come from the gait's geometry along each planned
     path, and rho is drawn from the scenario's ground truth with the noise fitted to the physics
     runs (``measurement_model``). Returns a RunResult with the metrics of :func:`run_explore`
