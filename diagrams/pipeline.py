@@ -86,6 +86,8 @@ class Pipeline:
     pose_decoder: object = None
     logger: object = None
     visualizer: object = None
+    map_visualizer: object = None   # with a Meshcat and a mapper: the map's StiffnessMapVisualizer
+    contact_visualizer: object = None  # simulation with a Meshcat: the feet's contact force arrows
     diagram: object = None
     simulator: object = None
     on_build: list = dataclasses.field(default_factory=list)  # callbacks(pipeline) after Build
@@ -110,19 +112,34 @@ class Pipeline:
 
     # The hooks below let the run recorders treat every pipeline the same.
     def start_recording(self) -> None:
+        """Start the Meshcat recording (robot, contact forces, markers) and key the map into it
+        from now on, starting with the current one."""
         if self.visualizer is not None:
             self.visualizer.StartRecording(set_transforms_while_recording=False)
+            self._record_map(force=True)
 
-    def save_replay(self, path):
-        """Stop recording and write Meshcat's self-contained HTML replay (None without one)."""
+    def _record_map(self, force: bool) -> None:
+        if self.map_visualizer is not None and self.mapper is not None:
+            self.map_visualizer.recording = True
+            self.map_visualizer.record(self.eval(self.mapper, "stiffness_map"),
+                                       self.simulator.get_context().get_time(), force=force)
+
+    def save_replay(self, path, legend_html: str = ""):
+        """Stop recording and write Meshcat's self-contained HTML replay (None without one); the
+        map at the end is keyed into it first, ``legend_html`` goes at the end of the page's body."""
         import pathlib
         if self.visualizer is None:
             return None
+        self._record_map(force=True)
         self.visualizer.StopRecording()
         self.visualizer.PublishRecording()
         path = pathlib.Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.meshcat.StaticHtml())
+        html = self.meshcat.StaticHtml()
+        if legend_html:
+            i = html.rfind("</body>")
+            html = html[:i] + legend_html + "\n" + html[i:] if i >= 0 else html + legend_html
+        path.write_text(html)
         return path
 
 
@@ -312,7 +329,7 @@ def AddMapping(pipe: Pipeline, config, grid):
     pipe.mapper = b.AddNamedSystem("gp_mapper", GpStiffnessMapper(config, grid))
     b.Connect(pipe.extractor.GetOutputPort("foothold_measurements"), pipe.mapper.GetInputPort("foothold_measurements"))
     if pipe.meshcat is not None:
-        vis = b.AddNamedSystem("map_visualizer", StiffnessMapVisualizer(pipe.meshcat))
+        vis = pipe.map_visualizer = b.AddNamedSystem("map_visualizer", StiffnessMapVisualizer(pipe.meshcat))
         b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), vis.GetInputPort("stiffness_map"))
     return pipe.mapper
 

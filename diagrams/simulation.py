@@ -1,7 +1,8 @@
 """The simulated Daisy as the robot block of the pipeline (wiring only; DESIGN: diagrams/).
 
 :func:`AddSimulatedDaisy` adds the MultibodyPlant Daisy on a scenario's compliant terrain
-(``tercap_drake.robot.sim_robot``), with Drake's MeshcatVisualizer when the pipeline has a Meshcat,
+(``tercap_drake.robot.sim_robot``), with Drake's MeshcatVisualizer and the feet's contact
+forces as arrows (``runs.meshcat_markers.FootForceArrows``, recorded into replays too) when the pipeline has a Meshcat,
 and puts the robot over the scenario's start pose when the diagram is built. In simulation the
 localisation's ``camera`` source is a simulated tracking camera on the plant's chassis pose and
 ``truth`` is that pose itself (``diagrams.pipeline.AddLocalisation``); the binary contact sensor
@@ -21,6 +22,10 @@ from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatV
 
 from tercap_drake.diagrams.pipeline import AddZeroFeedforward, Pipeline
 from tercap_drake.robot import sim_robot
+
+
+# Contact force arrows: a tripod's foot carries about 65 N, drawn 0.26 m long.
+CONTACT_N_PER_M = 250.0
 
 
 def make_meshcat(announce: bool = False) -> Meshcat:
@@ -52,6 +57,11 @@ def AddSimulatedDaisy(pipe: Pipeline, scenario, sim_config, *, publish_period: f
         pipe.visualizer = MeshcatVisualizer.AddToBuilder(
             pipe.builder, pipe.robot.GetOutputPort("query_object"), pipe.meshcat,
             MeshcatVisualizerParams(publish_period=publish_period, role=Role.kIllustration))
+        from tercap_drake.runs.meshcat_markers import FootForceArrows
+        pipe.contact_visualizer = pipe.builder.AddNamedSystem("contact_force_arrows", FootForceArrows(
+            pipe.meshcat, handles.leg_of_geometry, period=publish_period, n_per_m=CONTACT_N_PER_M))
+        pipe.builder.Connect(pipe.robot.GetOutputPort("contact_results"),
+                             pipe.contact_visualizer.GetInputPort("contact_results"))
 
     def start_pose(p: Pipeline) -> None:
         sim_robot.set_initial_state(handles, p.simulator.get_mutable_context(), scenario, sim_config)

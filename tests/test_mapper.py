@@ -143,6 +143,26 @@ def test_visualizer_redraws_only_on_new_versions(grid, meshcat):
     assert _static_html_has(meshcat, "test_map/mean") and _static_html_has(meshcat, "test_map/std")
 
 
+def test_a_recording_keys_the_map_as_it_grows_at_most_once_per_record_period(grid, meshcat):
+    """Replays show the map growing (issue 23): a changed map is a new mesh keyed visible from its
+    time, the one before hidden from then; changes within record_period wait; force keys the end."""
+    import dataclasses
+    vis = StiffnessMapVisualizer(meshcat, path="/rec_map", record_period=5.0)
+    m0 = prior_map(GpMapConfig(), grid)
+    meshcat.StartRecording(32.0, False)
+    try:
+        assert vis.record(m0, 0.0)
+        assert not vis.record(m0, 6.0)                                   # the same version: nothing new
+        m1, m2 = (dataclasses.replace(m0, version=v) for v in (1, 2))
+        assert not vis.record(m1, 3.0)                                   # too soon after 0.0
+        assert vis.record(m1, 5.0) and not vis.record(m2, 7.0) and vis.record(m2, 7.0, force=True)
+    finally:
+        meshcat.StopRecording()
+    assert vis.recorded == [(0.0, 0), (5.0, 1), (7.0, 2)]
+    assert all(_static_html_has(meshcat, f"rec_map/replay/v{k}/mean") for k in range(3))
+    assert _static_html_has(meshcat, "rec_map/replay/v2/std") and not _static_html_has(meshcat, "rec_map/replay/v3")
+
+
 def test_draw_stiffness_map_can_repeat(grid, meshcat):
     smap = prior_map(GpMapConfig(), grid)
     draw_stiffness_map(meshcat, smap, path="/again", show_std=False)

@@ -9,7 +9,9 @@ heaps). Thin systems around the pure core in ``tercap_drake.mapping.gp_map``:
   rho in the heap, applies what is due (everything queued, oldest first; with a ``latency``
   only time <= now - latency) and publishes a new snapshot, only when something was applied.
 * :class:`StiffnessMapVisualizer`: draws the map into a ``pydrake.geometry.Meshcat`` at 2 Hz,
-  only when the map's version changed (:func:`draw_stiffness_map` does the drawing).
+  only when the map's version changed (:func:`draw_stiffness_map` does the drawing); while the
+  Meshcat records a replay it also keys the map into the recording (:meth:`record`), so the
+  replay shows the map as it grew.
 
 GP and context. The GP (n x cells factors, up to ~150 MB) is not copied with the context: the
 abstract state holds a small frozen record whose GP holder returns itself from ``__deepcopy__``
@@ -145,8 +147,9 @@ def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiff
     ``show_std``, ``smap.std`` (0..std_max) under ``path/std`` shifted ``std_offset`` in x (by
     default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh, a
     SetObject), so it can be called repeatedly; the current meshes are part of
-    ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so a
-    replay page shows the last map drawn, not how it grew."""
+    ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so in a
+    replay page this layer is the last map drawn; :meth:`StiffnessMapVisualizer.record` keys the
+    versions of the map into the recording instead."""
     x, y = np.asarray(smap.x), np.asarray(smap.y)
     verts, faces = _tile_mesh(x, y, z)
     meshcat.SetTriangleColorMesh(f"{path}/mean", verts, faces, _colors(smap.mean, 0.0, 1.0, cmap))
@@ -158,18 +161,50 @@ def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiff
         meshcat.SetTriangleColorMesh(f"{path}/std", shifted, faces, _colors(smap.std, 0.0, std_max, cmap))
 
 
+def _smooth_mesh(x, y, z, stride: int):
+    """Vertices at every ``stride``-th cell centre (3, n) and two triangles per square between
+    them (3, m): a vertex-coloured surface (colours blend between cells), about a quarter of the
+    size of :func:`_tile_mesh` at the same resolution."""
+    xs, ys = np.asarray(x)[::stride], np.asarray(y)[::stride]
+    X, Y = np.meshgrid(xs, ys)
+    verts = np.asfortranarray(np.vstack([X.ravel(), Y.ravel(), np.full(X.size, z)]))
+    nx, ny = len(xs), len(ys)
+    i = (np.arange(ny - 1)[:, None] * nx + np.arange(nx - 1)[None, :]).ravel()
+    faces = np.concatenate([np.stack([i, i + 1, i + nx + 1], 1), np.stack([i, i + nx + 1, i + nx], 1)])
+    return verts, np.asfortranarray(faces.T.astype(np.int32))
+
+
+def _vertex_colors(values, stride, vmin, vmax, cmap):
+    import matplotlib
+    v = np.asarray(values)[::stride, ::stride].ravel()
+    rgba = matplotlib.colormaps[cmap](np.clip((v - vmin) / (vmax - vmin), 0.0, 1.0))
+    return np.asfortranarray(rgba[:, :3].T)
+
+
 class StiffnessMapVisualizer(LeafSystem):
     """Input ``stiffness_map``; redraws it in Meshcat every ``period`` s when its version changed.
     The last drawn version is kept on the system (a publish event cannot change state): one
-    visualiser per Meshcat scene and simulation."""
+    visualiser per Meshcat scene and simulation.
 
-    def __init__(self, meshcat: Meshcat, period: float = 0.5, path: str = "/stiffness_map", **draw_kw):
+    Replays. While ``recording`` is set (the run sets it when its Meshcat starts recording), a
+    changed map is also keyed into the Meshcat recording, at most once per ``record_period``
+    simulated seconds (and once more at the end, :meth:`record` with ``force``): each keyed
+    version is its own vertex-coloured mesh under ``path/replay/v<k>`` (every
+    ``record_stride``-th cell), visible in the recording from its time until the next version's,
+    and the live layer is hidden in the recording. So the replay shows the map growing, at a cost
+    of about 0.13 MB of HTML per version and layer at the default stride 2 on a 4.6 m arena."""
+
+    def __init__(self, meshcat: Meshcat, period: float = 0.5, path: str = "/stiffness_map",
+                 record_period: float = 5.0, record_stride: int = 2, **draw_kw):
         super().__init__()
         self.meshcat = meshcat
         self.path = path
         self.draw_kw = draw_kw
         self.drawn_version = None
         self.draw_count = 0
+        self.recording = False
+        self.record_period, self.record_stride = float(record_period), int(record_stride)
+        self.recorded: list[tuple[float, int]] = []   # (time, map version) of each keyed version
         # (an empty tuple models "no map yet": Drake >= 1.52 cannot make an AbstractValue of None)
         self._u = self.DeclareAbstractInputPort("stiffness_map", AbstractValue.Make(()))
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
@@ -182,3 +217,41 @@ class StiffnessMapVisualizer(LeafSystem):
         draw_stiffness_map(self.meshcat, smap, self.path, **self.draw_kw)
         self.drawn_version = smap.version
         self.draw_count += 1
+        if self.recording:
+            self.record(smap, context.get_time())
+
+    def record(self, smap: StiffnessMap, t: float, force: bool = False) -> bool:
+        """Key ``smap`` into the Meshcat recording at time ``t`` (class docstring): skipped if it
+        is the version keyed last, or (unless ``force``) within ``record_period`` of it. Returns
+        whether it was keyed."""
+        last_t, last_version = self.recorded[-1] if self.recorded else (-np.inf, None)
+        if smap.version == last_version or (not force and t - last_t < self.record_period - 1e-9):
+            return False
+        anim = self.meshcat.get_mutable_recording()
+        kw = self.draw_kw
+        z, stride = kw.get("z", 0.003) + 0.001, self.record_stride
+        x, y = np.asarray(smap.x), np.asarray(smap.y)
+        verts, faces = _smooth_mesh(x, y, z, stride)
+        layers = [("mean", verts, smap.mean, 1.0)]
+        if kw.get("show_std", True):
+            offset = kw.get("std_offset")
+            shifted = verts.copy(order="F")
+            shifted[0] += (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3 if offset is None else offset
+            layers.append(("std", shifted, smap.std, kw.get("std_max", 1.0)))
+        k = len(self.recorded)
+        frame = anim.frame(t)
+        if k == 0:  # the live layer shows the last map only: not in the replay
+            for name, *_ in layers:
+                anim.SetProperty(0, f"{self.path}/{name}", "visible", False)
+        for name, V, values, vmax in layers:
+            node = f"{self.path}/replay/v{k}/{name}"
+            self.meshcat.SetTriangleColorMesh(node, V, faces,
+                                              _vertex_colors(values, stride, 0.0, vmax, kw.get("cmap", "viridis")))
+        node = f"{self.path}/replay/v{k}"
+        self.meshcat.SetProperty(node, "visible", False)  # live viewers keep the live layer only
+        anim.SetProperty(0, node, "visible", False)
+        anim.SetProperty(frame, node, "visible", True)
+        if k > 0:
+            anim.SetProperty(frame, f"{self.path}/replay/v{k - 1}", "visible", False)
+        self.recorded.append((float(t), smap.version))
+        return True

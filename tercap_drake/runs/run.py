@@ -186,11 +186,16 @@ class Run:
         self.footfall_log = (FootfallLog(pipe, self.out / "footfalls.csv" if self.out else None,
                                          truth=spec.robot == "sim", scenario=spec.scenario)
                              if spec.perception else None)
-        self.markers = None
-        if meshcat is not None and self.footfall_log is not None and pipe.visualizer is not None:
-            from tercap_drake.runs.meshcat_markers import FootfallMarkers
-            self.markers = FootfallMarkers(meshcat, pipe.visualizer)
-            self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
+        self.markers = self.path_markers = None
+        if meshcat is not None and pipe.visualizer is not None:
+            from tercap_drake.runs import meshcat_markers as mm
+            if spec.scenario is not None:
+                mm.frame_arena(meshcat, spec.scenario)
+            if self.footfall_log is not None:
+                self.markers = mm.FootfallMarkers(meshcat, pipe.visualizer)
+                self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
+            if pipe.gait is not None:
+                self.path_markers = mm.PathMarkers(meshcat)
 
     # ------------------------------------------------------------------ running
     @property
@@ -203,6 +208,12 @@ class Run:
 
     def eval(self, system, port: str):
         return self.pipe.eval(system, port)
+
+    def eval_input(self, system, port: str):
+        """An input port's value (None while it has none)."""
+        p = system.GetInputPort(port)
+        ctx = system.GetMyContextFromRoot(self.simulator.get_context())
+        return p.Eval(ctx) if p.HasValue(ctx) else None
 
     def default_duration(self) -> float:
         from tercap_drake.runs.walking import estimate_duration
@@ -221,6 +232,8 @@ class Run:
         if spec.realtime_rate > 0:
             simulator.ResetStatistics()  # pace from now (Initialize reads the first feedback), no catch-up
         pipe.start_recording()
+        if self.path_markers is not None:
+            self.path_markers.recording = True  # (the Meshcat records from here on)
         duration = self.default_duration()
         half = (spec.config.gait.half_cycle_ticks * spec.config.gait.dt) if pipe.gait is not None else 0.0
         t = simulator.get_context().get_time()
@@ -252,6 +265,8 @@ class Run:
                     break
                 if self.footfall_log is not None:
                     self.footfall_log.poll()
+                if self.path_markers is not None:
+                    self.path_markers.add(self.eval_input(pipe.gait, "path"), t)
                 if on_sample:
                     on_sample(self, s)
                 if progress:
@@ -336,7 +351,10 @@ class Run:
             replay = pathlib.Path(self.spec.replay)
             if out and not replay.is_absolute() and replay.parent == pathlib.Path("."):
                 replay = out / replay
-            written = self.pipe.save_replay(replay)
+            from tercap_drake.diagrams.simulation import CONTACT_N_PER_M
+            from tercap_drake.runs.meshcat_markers import replay_legend_html
+            written = self.pipe.save_replay(replay, legend_html=replay_legend_html(
+                contact_scale=CONTACT_N_PER_M if self.pipe.contact_visualizer is not None else None))
             if written is not None:
                 files["replay.html"] = written
                 _log.info("replay: %s (%.1f MB)", written, written.stat().st_size / 1e6)

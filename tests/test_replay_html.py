@@ -1,0 +1,110 @@
+"""replay.html opened as a reader would: in a headless browser (Chromium driven by playwright).
+
+A short recorded walk on majority_mattress must give a page whose scene has the robot, the terrain,
+the map (keyed versions that change over the replay, the live layer hidden), a footfall marker
+per measured footfall (hidden before it was measured), the contact force arrows, the planned
+path, the legend and a camera above the arena. Skipped, saying why, where playwright or a
+Chromium is missing (``pip install -e ".[browser]"`` and ``apt-get install chromium``, or
+``python -m playwright install chromium``).
+"""
+
+import csv
+import json
+import shutil
+
+import pytest
+
+from tercap_drake.cli import main as tercap
+
+playwright_api = pytest.importorskip(
+    "playwright.sync_api", reason="playwright is not installed (pip install -e '.[browser]')")
+
+CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+
+
+def _launch(p):
+    """Chromium from the system (apt) or playwright's own download; None if neither starts."""
+    system = [exe for exe in (shutil.which("chromium"), shutil.which("chromium-browser")) if exe]
+    for exe in (*system, None):  # None: playwright's own Chromium
+        try:
+            return p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS) if exe else \
+                p.chromium.launch(args=CHROMIUM_ARGS)
+        except Exception:  # noqa: BLE001 - not installed or cannot start here: try the next
+            continue
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = _launch(p)
+        if b is None:
+            pytest.skip("no Chromium that playwright can start (apt-get install chromium, "
+                        "or python -m playwright install chromium)")
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def replay(tmp_path_factory):
+    out = tmp_path_factory.mktemp("replay") / "walk"
+    assert tercap(["walk", "--scenario", "majority_mattress", "--path", "straight", "--length", "0.4",
+                   "--duration", "6", "--replay", "replay.html", "--out", str(out), "-q"]) == 0
+    with open(out / "footfalls.csv") as f:
+        rows = list(csv.DictReader(f))
+    return out / "replay.html", rows
+
+
+SCENE = """() => {
+  const node = (names) => { let n = viewer.scene_tree; for (const k of names) { n = n && n.children[k]; } return n; };
+  const all = (n, path, out) => { out.push(path); for (const [k, c] of Object.entries(n.children)) all(c, path + '/' + k, out); return out; };
+  const kids = (names) => { const n = node(names); return n ? Object.keys(n.children) : []; };
+  const meshes = (n) => { let k = 0; if (n) n.object.traverse(o => { if (o.isMesh) k += 1; }); return k; };
+  const vis = (names) => { const n = node(names); return n ? n.object.visible : null; };
+  const cam = new viewer.camera.position.constructor(); viewer.camera.getWorldPosition(cam);
+  const footfalls = kids(['footfalls']).flatMap(leg => kids(['footfalls', leg]).map(id => [leg, id]));
+  return {
+    robot: all(node(['drake', 'visualizer', 'daisy']) || {children: {}}, '', []).filter(p => p.includes('chassis')).length,
+    terrain: kids(['drake', 'visualizer']).filter(k => k.startsWith('terrain_') || k.startsWith('buried_')).length,
+    versions: kids(['stiffness_map', 'replay']).map(v => [v, vis(['stiffness_map', 'replay', v]),
+               meshes(node(['stiffness_map', 'replay', v, 'mean']))]),
+    live_map: vis(['stiffness_map', 'mean']),
+    footfalls: footfalls.length,
+    footfalls_visible: footfalls.filter(([leg, id]) => vis(['footfalls', leg, id])).length,
+    arrows: kids(['contact_forces']).length,
+    paths: kids(['planned_paths']),
+    legend: !!document.getElementById('tercap-legend'),
+    camera_three: [cam.x, cam.y, cam.z],
+    duration: viewer.animator.duration,
+  };
+}"""
+
+
+def _scene_at(page, t):
+    page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({t}); viewer.animator.update(); }}")
+    return page.evaluate(SCENE)
+
+
+def test_replay_html_shows_robot_map_footfalls_forces_and_paths_as_the_run_went(browser, replay):
+    html, rows = replay
+    assert rows, "the walk measured no footfall: nothing to check"
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    page.goto(html.as_uri())
+    page.wait_for_function("() => typeof viewer !== 'undefined' && viewer.animator && viewer.animator.duration > 0",
+                           timeout=120_000)
+    start, end = _scene_at(page, 0.0), None
+    end = _scene_at(page, start["duration"])
+    info = json.dumps({"start": start, "end": end})
+    assert start["robot"] > 0 and start["terrain"] >= 5, info        # the Daisy and the arena's pieces
+    assert start["footfalls"] == len(rows), info                     # one marker per footfalls.csv row
+    assert start["footfalls_visible"] == 0 and end["footfalls_visible"] == len(rows), info
+    assert start["live_map"] is False, info                          # the final map is not shown from frame 0
+    versions = [v for v, _, _ in start["versions"]]
+    assert len(versions) >= 2 and all(n >= 1 for _, _, n in start["versions"]), info  # each a coloured mesh
+    shown_start = [v for v, shown, _ in start["versions"] if shown]
+    shown_end = [v for v, shown, _ in end["versions"] if shown]
+    assert shown_start == ["v0"] and shown_end == [versions[-1]] != shown_start, info  # the map changes
+    assert start["arrows"] == 6 and start["paths"] == ["path1"] and start["legend"], info
+    x, y_up, z = start["camera_three"]                               # three.js is y-up: Drake z = y_up
+    assert y_up > 3.0 and 1.5 < x < 3.1 and z > 0.0, info            # above the arena, from its near side
+    page.close()
