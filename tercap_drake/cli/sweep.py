@@ -110,11 +110,12 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
             ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{name} mean")
             ax.fill_between(dist, lo, hi, color=line.get_color(), alpha=0.2)
     axes[0].set_ylabel("recall of buried objects [-]")
-    axes[1].set_ylabel("map RMSE vs ground truth [rho]")
+    axes[1].set_ylabel("map RMSE against the ground truth [\u03c1]")
     for ax in axes:
         ax.set_xlabel("distance walked [m]")
         ax.grid(alpha=0.3)
-        ax.legend()
+    handles, labels = axes[0].get_legend_handles_labels()  # one legend for both, under them
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     n = len({(r["arena"], r["seed"]) for r in rows})
     fig.suptitle(f"Median (IQR band) and mean (dashed) over {n} arena x seed runs per planner "
                  "(fast measurement model)")

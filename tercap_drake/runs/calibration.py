@@ -140,7 +140,7 @@ def plot_scale(path_png, result: dict):
     ax = fig.subplots()
     data = [[x.K for x in result["_measurements"] if x.leg == leg and x.accepted and not x.rigid]
             for leg in range(d.NUM_LEGS)]
-    ax.boxplot(data, positions=np.arange(d.NUM_LEGS), widths=0.5)
+    ax.boxplot(data, positions=np.arange(d.NUM_LEGS), widths=0.5, label="this run's footfalls (quartiles)")
     ax.plot(np.arange(d.NUM_LEGS), THESIS_TABLE5["mean"], "D", color="tab:orange",
             label="thesis Table 5 mean (real Daisy)")
     if result["t_k"]:
