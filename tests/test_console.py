@@ -26,6 +26,8 @@ def test_a_replay_recording_starts_meshcat_silently_and_the_run_logs_through_log
     assert "INFO tercap.run: walk: sim robot on flat_floor" in err
     assert "INFO tercap.run: walk: ended at t = 1.00 s" in err and "the duration was reached" in err
     assert "INFO tercap.run: replay: " in err and "MB)" in err
+    assert "INFO tercap.run: walk: path 1 at t = 0.0 s: 2 nodes, 0.20 m (the last)" in err
+    assert " DEBUG " not in err
     assert "metrics: " in out and "tercap.run" not in out  # results stay on stdout, logs do not go there
     assert (tmp_path / "walk" / "replay.html").stat().st_size > 100_000
 
@@ -38,6 +40,15 @@ def test_quiet_keeps_only_results_and_meshcat_gives_one_url_line(tmp_path, capsy
     err = capsys.readouterr().err
     urls = [line for line in err.splitlines() if "http://localhost:" in line]
     assert len(urls) == 1 and "INFO tercap: Meshcat: http://localhost:" in urls[0], urls
+
+
+def test_verbose_adds_a_debug_line_per_footfall(tmp_path, capsys):
+    assert tercap(["walk", "--path", "straight", "--length", "0.2", "--duration", "3.0", "-v",
+                   "--out", str(tmp_path / "walk")]) == 0
+    err = capsys.readouterr().err
+    rows = (tmp_path / "walk" / "footfalls.csv").read_text().splitlines()[1:]
+    lines = [line for line in err.splitlines() if "DEBUG tercap.run: footfall " in line]
+    assert rows and len(lines) == len(rows), (len(lines), len(rows))
 
 
 def test_verbosity_levels_and_handler_replacement():

@@ -43,6 +43,14 @@ _log = logging.getLogger("tercap.run")
 SAMPLE_PERIOD = 0.02  # [s] how often a run reads the diagram (trajectory, footfalls, progress, stop)
 
 
+def _log_footfall(m) -> None:
+    """A footfall as a debug line (``-v``)."""
+    if _log.isEnabledFor(logging.DEBUG):
+        what = f"rho {m.rho:.2f} ({m.fit})" if m.accepted else f"rejected ({m.reject_reason})"
+        _log.debug("footfall %d, leg %d at t = %.2f s, (%.2f, %.2f) m: K %.0f N/m, %s", m.id, m.leg, m.time, m.x, m.y,
+                   m.K, what)
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM (what timeout, CI cancel, systemd and docker stop send), handled as Ctrl-C is."""
 
@@ -186,6 +194,8 @@ class Run:
         self.footfall_log = (FootfallLog(pipe, self.out / "footfalls.csv" if self.out else None,
                                          truth=spec.robot == "sim", scenario=spec.scenario)
                              if spec.perception else None)
+        if self.footfall_log is not None:
+            self.footfall_log.on_measurement.append(_log_footfall)
         self.markers = self.path_markers = None
         if meshcat is not None and pipe.visualizer is not None:
             from tercap_drake.runs import meshcat_markers as mm
@@ -242,6 +252,7 @@ class Run:
                  f" on {spec.scenario.name}" if getattr(spec.scenario, "name", "") else "", duration,
                  f", writing to {self.out}" if self.out else "")
         done_since, fell, error, interrupted, signal_name = None, False, None, False, None
+        last_path = None
         ended = "the duration was reached"
         import signal
         import threading
@@ -265,8 +276,14 @@ class Run:
                     break
                 if self.footfall_log is not None:
                     self.footfall_log.poll()
-                if self.path_markers is not None:
-                    self.path_markers.add(self.eval_input(pipe.gait, "path"), t)
+                if pipe.gait is not None:
+                    path = self.eval_input(pipe.gait, "path")
+                    if path is not None and path.id != last_path:
+                        last_path = path.id
+                        _log.info("%s: path %d at t = %.1f s: %d nodes, %.2f m%s", spec.name, path.id, t,
+                                  len(path.nodes), path.length(), " (the last)" if path.final else "")
+                    if self.path_markers is not None:
+                        self.path_markers.add(path, t)
                 if on_sample:
                     on_sample(self, s)
                 if progress:
