@@ -122,7 +122,7 @@ def map_figure(smap: StiffnessMap, truth_rho=None, footfalls=None, walked=None, 
         ax.set_xlim(ext[0], ext[1])
         ax.set_ylim(ext[2], ext[3])
     import textwrap
-    fig.suptitle(textwrap.fill(title or f"Stiffness map ({smap.n_obs} observations)", 40 * len(panels)), fontsize=13)
+    fig.suptitle(textwrap.fill(title or f"Stiffness map ({smap.n_obs} observations)", 48 * len(panels)), fontsize=13)
     return fig
 
 
