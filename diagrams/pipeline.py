@@ -111,11 +111,12 @@ class Pipeline:
         return port.Eval(port.get_system().GetMyContextFromRoot(self.simulator.get_context()))
 
     # The hooks below let the run recorders treat every pipeline the same.
-    def start_recording(self) -> None:
+    def start_recording(self, live: bool = False) -> None:
         """Start the Meshcat recording (robot, contact forces, markers) and key the map into it
-        from now on, starting with the current one."""
+        from now on, starting with the current one. ``live``: also send every frame to the
+        viewers as it is made (without it, a viewer sees the first frame only)."""
         if self.visualizer is not None:
-            self.visualizer.StartRecording(set_transforms_while_recording=False)
+            self.visualizer.StartRecording(set_transforms_while_recording=live)
             self._record_map(force=True)
 
     def _record_map(self, force: bool) -> None:

@@ -108,3 +108,32 @@ def test_replay_html_shows_robot_map_footfalls_forces_and_paths_as_the_run_went(
     x, y_up, z = start["camera_three"]                               # three.js is y-up: Drake z = y_up
     assert y_up > 3.0 and 1.5 < x < 3.1 and z > 0.0, info            # above the arena, from its near side
     page.close()
+
+
+def test_a_meshcat_viewer_sees_the_robot_move_during_the_run(browser, tmp_path):
+    """--meshcat is a live view: the frames go to the viewer as they are made, not only into the
+    recording (it used to show the first frame only while the run went on)."""
+    import re
+    import subprocess
+    import sys
+    import time
+    run = subprocess.Popen([sys.executable, "-m", "tercap_drake.cli", "walk", "--path", "straight", "--length", "1.0",
+                            "--meshcat", "--out", str(tmp_path / "live")], stderr=subprocess.PIPE, text=True)
+    try:
+        url, t0 = None, time.monotonic()
+        while url is None and time.monotonic() - t0 < 120:
+            line = run.stderr.readline()
+            found = re.search(r"Meshcat: (http://localhost:\d+)", line)
+            url = found.group(1) if found else url
+            assert line or run.poll() is None, "the walk ended before it gave a Meshcat URL"
+        page = browser.new_page()
+        page.goto(url)
+        chassis = """() => { let n = viewer.scene_tree; for (const k of ['drake', 'visualizer', 'daisy', 'chassis'])
+                       { n = n && n.children[k]; } return n ? n.object.position.x : null; }"""
+        page.wait_for_function(f"() => ({chassis})() !== null", timeout=60_000)
+        first = page.evaluate(chassis)
+        page.wait_for_function(f"() => ({chassis})() > {first} + 0.05", timeout=90_000)  # it walks on, live
+        page.close()
+    finally:
+        run.terminate()
+        run.wait(timeout=60)

@@ -99,12 +99,12 @@ def run_status(result) -> int:
 
 
 def meshcat_if_asked(args):
-    if getattr(args, "meshcat", False) or getattr(args, "replay", None):
+    """The live Meshcat with --meshcat (its URL logged), else None: a run that only records a
+    --replay makes its own scene (a Meshcat given to a run is one a viewer watches)."""
+    if getattr(args, "meshcat", False):
         from tercap_drake.diagrams.simulation import make_meshcat
-        live = getattr(args, "meshcat", False)
-        m = make_meshcat(announce=False)  # (Drake's own "listening" line: not for a replay-only scene)
-        if live:
-            log.info("Meshcat: %s (open it in a browser to watch the run)", m.web_url())
+        m = make_meshcat(announce=False)  # (we say where it is ourselves, once)
+        log.info("Meshcat: %s (open it in a browser to watch the run)", m.web_url())
         return m
     return None
 

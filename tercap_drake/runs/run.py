@@ -83,7 +83,7 @@ class RunSpec:
     stop_when_done: bool = True
     stop: Callable | None = None                # stop(run) -> bool, read at every sample
     out_dir: object = None
-    meshcat: object = None                      # live Meshcat (also what a replay records)
+    meshcat: object = None                      # live Meshcat, sent every frame (also what a replay records)
     replay: object = None                       # replay.html path (relative: in out_dir)
     log_path: object = None                     # run log (JSON lines) for `tercap replay`
     realtime_rate: float = 0.0                  # 1.0 paces the run on the wall clock (hardware)
@@ -241,7 +241,7 @@ class Run:
         simulator.Initialize()
         if spec.realtime_rate > 0:
             simulator.ResetStatistics()  # pace from now (Initialize reads the first feedback), no catch-up
-        pipe.start_recording()
+        pipe.start_recording(live=spec.meshcat is not None)  # (a scene made for the replay alone has no viewer)
         if self.path_markers is not None:
             self.path_markers.recording = True  # (the Meshcat records from here on)
         duration = self.default_duration()
