@@ -99,7 +99,8 @@ def _gradient(colors) -> str:
 
 
 def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None) -> str:
-    """A small fixed legend for the replay page (HTML, bottom left): footfall colours, the map's
+    """A small fixed legend for the replay page (HTML, top left, over the sky of the default
+    view): footfall colours, the map's
     colour scales and what the lines and arrows are."""
     import matplotlib
     viridis = [matplotlib.colormaps["viridis"](v)[:3] for v in np.linspace(0, 1, 9)]
@@ -126,7 +127,7 @@ def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None)
     if contact_scale:
         rows.append(f"<b>Red arrows</b>: contact forces on the feet (10 cm = {contact_scale / 10:g} N)")
     body = "".join(f'<div style="margin:1px 0">{r}</div>' if not r.startswith("<div") else r for r in rows)
-    return ('<div id="tercap-legend" style="position:fixed;left:10px;bottom:10px;z-index:10;'
+    return ('<div id="tercap-legend" style="position:fixed;left:10px;top:10px;z-index:10;'
             'background:rgba(255,255,255,0.88);padding:8px 10px;border-radius:6px;font:12px sans-serif;'
             f'color:#111;line-height:1.5;max-width:360px">{body}</div>')
 
