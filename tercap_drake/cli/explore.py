@@ -74,8 +74,10 @@ def _run_measurement_model(args, scenario, config, out) -> int:
 def _report(m: dict, out, how: str, *extra_files: str) -> None:
     """Print the run's summary and files (the run wrote them, metrics.json too)."""
     found = sum(o["found"] for o in m["objects"])
+    objects = (f"buried objects found {found}/{len(m['objects'])} (recall {m['recall']:.2f})" if m["objects"]
+               else "no buried objects in the scenario")
     print(f"explored {m['scenario']} {how}")
-    print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), buried objects found {found}/{len(m['objects'])}"
-          f" (recall {m['recall']:.2f}), false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
+    print(f"  footfalls {m['footfalls']} (accepted {m['accepted']}), {objects}, "
+          f"false-positive blobs {m['false_positive_blobs']}, IoU {m['iou_stiff']:.2f}")
     for name in ("metrics.json", "map.png", "map.npz", "footfalls.csv", "footfalls.png", *extra_files):
         print(f"  {out / name}")
