@@ -142,9 +142,9 @@ def _colors(values, vmin, vmax, cmap):
 
 def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiffness_map",
                        z: float = 0.003, show_std: bool = True, std_offset: float | None = None,
-                       cmap: str = "viridis", std_max: float = 1.0) -> None:
-    """Draw ``smap.mean`` (0..1) as coloured tiles at height ``z`` under ``path/mean`` and, with
-    ``show_std``, ``smap.std`` (0..std_max) under ``path/std`` shifted ``std_offset`` in x (by
+                       cmap: str = "viridis", std_max: float = 1.0, std_cmap: str = "magma") -> None:
+    """Draw ``smap.mean`` (0..1, ``cmap``) as coloured tiles at height ``z`` under ``path/mean`` and,
+    with ``show_std``, ``smap.std`` (0..std_max, ``std_cmap``: map.png's colours) under ``path/std`` shifted ``std_offset`` in x (by
     default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh, a
     SetObject), so it can be called repeatedly; the current meshes are part of
     ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so in a
@@ -158,7 +158,7 @@ def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiff
             std_offset = (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3
         shifted = verts.copy(order="F")
         shifted[0] += std_offset
-        meshcat.SetTriangleColorMesh(f"{path}/std", shifted, faces, _colors(smap.std, 0.0, std_max, cmap))
+        meshcat.SetTriangleColorMesh(f"{path}/std", shifted, faces, _colors(smap.std, 0.0, std_max, std_cmap))
 
 
 def _smooth_mesh(x, y, z, stride: int):
@@ -232,21 +232,20 @@ class StiffnessMapVisualizer(LeafSystem):
         z, stride = kw.get("z", 0.003) + 0.001, self.record_stride
         x, y = np.asarray(smap.x), np.asarray(smap.y)
         verts, faces = _smooth_mesh(x, y, z, stride)
-        layers = [("mean", verts, smap.mean, 1.0)]
+        layers = [("mean", verts, smap.mean, 1.0, kw.get("cmap", "viridis"))]
         if kw.get("show_std", True):
             offset = kw.get("std_offset")
             shifted = verts.copy(order="F")
             shifted[0] += (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3 if offset is None else offset
-            layers.append(("std", shifted, smap.std, kw.get("std_max", 1.0)))
+            layers.append(("std", shifted, smap.std, kw.get("std_max", 1.0), kw.get("std_cmap", "magma")))
         k = len(self.recorded)
         frame = anim.frame(t)
         if k == 0:  # the live layer shows the last map only: not in the replay
             for name, *_ in layers:
                 anim.SetProperty(0, f"{self.path}/{name}", "visible", False)
-        for name, V, values, vmax in layers:
+        for name, V, values, vmax, cmap in layers:
             node = f"{self.path}/replay/v{k}/{name}"
-            self.meshcat.SetTriangleColorMesh(node, V, faces,
-                                              _vertex_colors(values, stride, 0.0, vmax, kw.get("cmap", "viridis")))
+            self.meshcat.SetTriangleColorMesh(node, V, faces, _vertex_colors(values, stride, 0.0, vmax, cmap))
         node = f"{self.path}/replay/v{k}"
         self.meshcat.SetProperty(node, "visible", False)  # live viewers keep the live layer only
         anim.SetProperty(0, node, "visible", False)

@@ -104,6 +104,7 @@ def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None)
     colour scales and what the lines and arrows are."""
     import matplotlib
     viridis = [matplotlib.colormaps["viridis"](v)[:3] for v in np.linspace(0, 1, 9)]
+    magma = [matplotlib.colormaps["magma"](v)[:3] for v in np.linspace(0, 1, 9)]
     rho = [rho_color(v) for v in np.linspace(0.001, 1, 9)]
 
     def swatch(rgb):
@@ -120,8 +121,8 @@ def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None)
         bar.format(lo="stiffer", g=_gradient(rho), hi="as soft as the mattress (\u03c1 = 1)"),
         f"{swatch(rho_color(np.nan))}rejected",
         "<b>Map</b> (under the robot: mean \u03c1; beside it: standard deviation)",
-        bar.format(lo="0 rigid", g=_gradient(viridis), hi="1 soft"),
-        f"std scale: 0 .. {std_max:g}, same colours",
+        bar.format(lo="mean 0 rigid", g=_gradient(viridis), hi="1 soft"),
+        bar.format(lo="std 0", g=_gradient(magma), hi=f"{std_max:g} (unknown)"),
         "<b>Lines</b>: planned paths, one colour each, from when they arrive",
     ]
     if contact_scale:
