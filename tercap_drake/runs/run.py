@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import gc
+import logging
 import math
 import pathlib
 import subprocess
@@ -38,7 +39,17 @@ from pydrake.systems.framework import DiagramBuilder
 from tercap_drake.diagrams import pipeline as wiring
 from tercap_drake.runs.records import write_json
 
+_log = logging.getLogger("tercap.run")
+
 SAMPLE_PERIOD = 0.02  # [s] how often a run reads the diagram (trajectory, footfalls, progress, stop)
+
+
+def _log_footfall(m) -> None:
+    """A footfall as a debug line (``-v``)."""
+    if _log.isEnabledFor(logging.DEBUG):
+        what = f"rho {m.rho:.2f} ({m.fit})" if m.accepted else f"rejected ({m.reject_reason})"
+        _log.debug("footfall %d, leg %d at t = %.2f s, (%.2f, %.2f) m: K %.0f N/m, %s", m.id, m.leg, m.time, m.x, m.y,
+                   m.K, what)
 
 
 class Terminated(KeyboardInterrupt):
@@ -110,7 +121,7 @@ class RunSpec:
     stop_when_done: bool = True
     stop: Callable | None = None                # stop(run) -> bool, read at every sample
     out_dir: object = None
-    meshcat: object = None                      # live Meshcat (also what a replay records)
+    meshcat: object = None                      # live Meshcat, sent every frame (also what a replay records)
     replay: object = None                       # replay.html path (relative: in out_dir)
     log_path: object = None                     # run log (JSON lines) for `tercap replay`
     realtime_rate: float = 0.0                  # 1.0 paces the run on the wall clock (hardware)
@@ -227,11 +238,18 @@ class Run:
         self.footfall_log = (FootfallLog(pipe, self.out / "footfalls.csv" if self.out else None,
                                          truth=spec.robot == "sim", scenario=spec.scenario)
                              if spec.perception else None)
-        self.markers = None
-        if meshcat is not None and self.footfall_log is not None and pipe.visualizer is not None:
-            from tercap_drake.runs.meshcat_markers import FootfallMarkers
-            self.markers = FootfallMarkers(meshcat, pipe.visualizer)
-            self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
+        if self.footfall_log is not None:
+            self.footfall_log.on_measurement.append(_log_footfall)
+        self.markers = self.path_markers = None
+        if meshcat is not None and pipe.visualizer is not None:
+            from tercap_drake.runs import meshcat_markers as mm
+            if spec.scenario is not None:
+                mm.frame_arena(meshcat, spec.scenario)
+            if self.footfall_log is not None:
+                self.markers = mm.FootfallMarkers(meshcat, pipe.visualizer)
+                self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
+            if pipe.gait is not None:
+                self.path_markers = mm.PathMarkers(meshcat)
 
     # ------------------------------------------------------------------ running
     @property
@@ -244,6 +262,12 @@ class Run:
 
     def eval(self, system, port: str):
         return self.pipe.eval(system, port)
+
+    def eval_input(self, system, port: str):
+        """An input port's value (None while it has none)."""
+        p = system.GetInputPort(port)
+        ctx = system.GetMyContextFromRoot(self.simulator.get_context())
+        return p.Eval(ctx) if p.HasValue(ctx) else None
 
     def default_duration(self) -> float:
         from tercap_drake.runs.walking import estimate_duration
@@ -265,12 +289,19 @@ class Run:
         gc.freeze()
         if spec.realtime_rate > 0:
             simulator.ResetStatistics()  # pace from now (Initialize reads the first feedback), no catch-up
-        pipe.start_recording()
+        pipe.start_recording(live=spec.meshcat is not None)  # (a scene made for the replay alone has no viewer)
+        if self.path_markers is not None:
+            self.path_markers.recording = True  # (the Meshcat records from here on)
         duration = self.default_duration()
         half = (spec.config.gait.half_cycle_ticks * spec.config.gait.dt) if pipe.gait is not None else 0.0
         t = simulator.get_context().get_time()
         wall0 = time.time()
+        _log.info("%s: %s robot%s, up to %.1f s%s", spec.name, spec.robot,
+                 f" on {spec.scenario.name}" if getattr(spec.scenario, "name", "") else "", duration,
+                 f", writing to {self.out}" if self.out else "")
         done_since, fell, error, interrupted, signal_name = None, False, None, False, None
+        last_path = None
+        ended = "the duration was reached"
         import signal
         import threading
         previous = None
@@ -284,25 +315,38 @@ class Run:
                 except RuntimeError as e:  # a solver or geometry failure inside Drake, a dead worker
                     t = simulator.get_context().get_time()
                     error = f"the simulation failed at t = {t:.3f} s: {e}"
+                    ended = "the simulation failed"
                     break
                 s = self.recorder.sample()
                 if spec.robot == "sim" and not all(math.isfinite(v) for v in s.pose):
                     error = f"the simulated base pose became non-finite at t = {t:.3f} s"
+                    ended = "the simulation failed"
                     break
                 if self.footfall_log is not None:
                     self.footfall_log.poll()
+                if pipe.gait is not None:
+                    path = self.eval_input(pipe.gait, "path")
+                    if path is not None and path.id != last_path:
+                        last_path = path.id
+                        _log.info("%s: path %d at t = %.1f s: %d nodes, %.2f m%s", spec.name, path.id, t,
+                                  len(path.nodes), path.length(), " (the last)" if path.final else "")
+                    if self.path_markers is not None:
+                        self.path_markers.add(path, t)
                 if on_sample:
                     on_sample(self, s)
                 if progress:
                     progress(self)
                 if spec.robot == "sim" and self.recorder.fell(s):
                     fell = True
+                    ended = "the robot fell"
                     break
                 if spec.stop is not None and spec.stop(self):
+                    ended = "its stop condition was met"
                     break
                 if spec.stop_when_done and pipe.gait is not None and s.done:
                     done_since = t if done_since is None else done_since
                     if t - done_since >= half:
+                        ended = "the path was done"
                         break
                 else:
                     done_since = None
@@ -310,9 +354,11 @@ class Run:
             interrupted = True  # everything measured so far is written by finish()
             signal_name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
             t = simulator.get_context().get_time()
+            ended = f"it was interrupted ({signal_name})"
         except OSError as e:  # an output that cannot be written (a full disk): stop, keep what is written
             self._write_error = e
             error = f"cannot write the outputs at t = {simulator.get_context().get_time():.3f} s: {e}"
+            ended = "an output could not be written"
         except BaseException:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
@@ -323,6 +369,8 @@ class Run:
             self._shield = SignalShield.take(sigterm=previous)
         elif previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        _log.info("%s: ended at t = %.2f s simulated (%.1f s wall): %s", spec.name,
+                  simulator.get_context().get_time(), time.time() - wall0, ended)
         self.timing = {"wall_time_s": time.time() - wall0, "sim_time_s": float(simulator.get_context().get_time()),
                        "fell": fell, "error": error, "interrupted": interrupted, "signal": signal_name}
         return self.timing
@@ -393,19 +441,23 @@ class Run:
                 files["footfalls.csv"] = out / "footfalls.csv"
             if smap is not None:
                 attempt(write_map_outputs, out, smap, self.spec.scenario, self.footfall_log, walked,
-                        title=map_title or f"GP stiffness map after tercap {self.spec.name}")
+                        title=map_title or f"Stiffness map after the {self.spec.name} run")
                 files["map.npz"], files["map.png"] = out / "map.npz", out / "map.png"
             if self.spec.scenario is not None and self.footfall_log is not None and walked is not None:
                 from tercap_drake.runs.plots import footfall_map
                 files["footfalls.png"] = attempt(footfall_map, out / "footfalls.png", self.spec.scenario, rows, walked,
-                                                 title=footfalls_title or f"Footfalls ({self.spec.name})")
+                                                 title=footfalls_title or f"Footfall stiffness scores ({self.spec.name} run)")
         if self.spec.replay:
             replay = pathlib.Path(self.spec.replay)
             if out and not replay.is_absolute() and replay.parent == pathlib.Path("."):
                 replay = out / replay
-            written = attempt(self.pipe.save_replay, replay)
+            from tercap_drake.diagrams.simulation import CONTACT_N_PER_M
+            from tercap_drake.runs.meshcat_markers import replay_legend_html
+            written = attempt(self.pipe.save_replay, replay, legend_html=replay_legend_html(
+                contact_scale=CONTACT_N_PER_M if self.pipe.contact_visualizer is not None else None))
             if written is not None:
                 files["replay.html"] = written
+                _log.info("replay: %s (%.1f MB)", written, written.stat().st_size / 1e6)
         if failed and not metrics.get("error"):
             metrics["error"] = f"cannot write the outputs: {failed[0]}"
         if out:
