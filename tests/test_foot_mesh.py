@@ -95,3 +95,30 @@ def test_simulated_daisy_has_soft_feet_filtered_by_material():
         assert all(inspector.CollisionFiltered(soft_foot, g) for g in rigid | set(h.chassis_geometries))
     assert all(inspector.GetProximityProperties(g) is not None
                for g in inspector.GetAllGeometryIds(Role.kProximity))
+
+
+def test_no_foot_is_in_contact_with_its_own_shank():
+    """The tibia's foot sphere, shank and meshes overlap by design; SceneGraph does not filter
+    geometries of one body by itself (each foot reported ~12 kN against its own shank)."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from tercap_drake.robot import daisy, sim_robot
+    from tercap_drake.robot import scenario as scn
+    sc, cfg = scn.load_scenario("majority_mattress"), sim_robot.SimConfig()
+    diagram, h = sim_robot.build_simulated_daisy(sc, cfg)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    sim_robot.set_initial_state(h, ctx, sc, cfg)
+    diagram.GetInputPort("desired_state").FixValue(ctx, np.concatenate([daisy.nominal_joint_positions(), np.zeros(18)]))
+    diagram.GetInputPort("tau_feedforward").FixValue(ctx, np.zeros(18))
+    sim.AdvanceTo(0.2)
+    cr = diagram.GetOutputPort("contact_results").Eval(ctx)
+    pairs = [cr.point_pair_contact_info(i) for i in range(cr.num_point_pair_contacts())]
+    pairs += [cr.hydroelastic_contact_info(i) for i in range(cr.num_hydroelastic_contacts())]
+    inspector = h.scene_graph.model_inspector()
+    assert pairs, "the standing robot touches the ground"
+    for info in pairs:
+        ids = ((info.point_pair().id_A, info.point_pair().id_B) if hasattr(info, "point_pair")
+               else (info.contact_surface().id_M(), info.contact_surface().id_N()))
+        assert inspector.GetFrameId(ids[0]) != inspector.GetFrameId(ids[1]), [inspector.GetName(g) for g in ids]

@@ -181,8 +181,9 @@ def test_a_full_disk_mid_run_is_one_line_and_keeps_what_was_written(walk_log, tm
     monkeypatch.setattr(CsvRecorder, "write", full_after_40_rows)
     out = tmp_path / "o"
     assert tercap(["replay", str(walk_log), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "No space left on device" in err and "trajectory.csv" in err
+    # one error line (the rest of stderr is the run's log records, each stamped with its time)
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if line.startswith("tercap ")]
+    assert len(err) == 1 and "No space left on device" in err[0] and "trajectory.csv" in err[0]
     assert len((out / "trajectory.csv").read_text().splitlines()) == 41  # header + the rows written
     m = json.loads((out / "metrics.json").read_text())
     assert "No space left on device" in m["error"] and (out / "map.npz").exists()

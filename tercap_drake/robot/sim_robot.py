@@ -154,6 +154,7 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
         terrain.split_feet_by_material(scene_graph, terrain.soft_terrain_geometries(terrain_geometry),
                                        foot_geoms, soft_feet)
     terrain.set_chassis_contact(plant, scene_graph, chassis_geoms, sap=sap)
+    terrain.exclude_within_bodies(plant, scene_graph, [plant.get_body(b) for b in foot_bodies])
     names = d.joint_names()
     for i, name in enumerate(names):
         act = plant.GetJointActuatorByName(name, model)

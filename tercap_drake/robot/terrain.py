@@ -322,6 +322,19 @@ def split_feet_by_material(scene_graph, soft_terrain, hard_feet, soft_feet) -> N
     manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(list(soft_feet))))
 
 
+def exclude_within_bodies(plant, scene_graph, bodies) -> None:
+    """No contact between the collision geometries of one body (the tibia's foot sphere, shank
+    and meshes overlap by design). SceneGraph does not filter geometries of one frame by itself:
+    without this, each foot reported a point contact of ~12 kN with its own shank, a force that
+    cancels on the body (both sides act on it) but showed in the contact results and cost the
+    contact solver a constraint per foot."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+    manager = scene_graph.collision_filter_manager()
+    for body in bodies:
+        manager.Apply(CollisionFilterDeclaration().ExcludeWithin(
+            GeometrySet(list(plant.GetCollisionGeometriesForBody(body)))))
+
+
 def uses_contact_meshes(config: ContactConfig) -> bool:
     if config.foot_geometry not in FOOT_GEOMETRIES:
         raise ValueError(f"foot geometry '{config.foot_geometry}' is unknown (use {' or '.join(FOOT_GEOMETRIES)})")
