@@ -103,6 +103,30 @@ def test_sigterm_outside_a_run_loop_is_143_and_one_line(tmp_path, monkeypatch, c
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+def test_sigterm_during_the_measurement_model_keeps_the_map(tmp_path, monkeypatch):
+    """A signal in the middle of `tercap explore --measurement-model` ends the walk there and
+    writes the map measured so far (it used to keep nothing), exit 143."""
+    import tercap_drake.planning.measurement_model as mm
+    from tercap_drake.cli import main
+    measure, calls = mm.MeasurementModel.measure, []
+
+    def measure_then_sigterm(self, xy):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)  # the handler raises before this returns
+            pytest.fail("SIGTERM was not handled")
+        return measure(self, xy)
+    monkeypatch.setattr(mm.MeasurementModel, "measure", measure_then_sigterm)
+    out = tmp_path / "o"
+    assert main(["explore", "--measurement-model", "--out", str(out)]) == 143
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["interrupted"] is True and m["signal"] == "SIGTERM" and not m["planner_finished"]
+    assert 0 < m["distance_walked_m"] < 12.0 and m["map_observations"] > 0
+    for f in ("map.npz", "map.png", "footfalls.csv", "footfalls.png"):
+        assert (out / f).stat().st_size > 0, f
+
+
 def test_sigterm_on_explore_keeps_the_map_and_the_replay(tmp_path):
     """Issue 22: SIGTERM on `tercap explore` left only the CSVs (no map.npz, map.png,
     metrics.json, replay.html: without --log the map could not be rebuilt)."""

@@ -65,10 +65,13 @@ def _run_measurement_model(args, scenario, config, out) -> int:
     unused = [f for f, v in (("--meshcat", args.meshcat), ("--log", args.log), ("--duration", args.duration)) if v]
     if unused:
         raise ConfigError(f"{', '.join(unused)}: not with --measurement-model (nothing is simulated)")
-    m = run_explore_measurement_model(scenario, config, out_dir=out).metrics
+    result = run_explore_measurement_model(scenario, config, out_dir=out)
+    m = result.metrics
+    if m["interrupted"]:
+        print(f"interrupted ({m['signal']}): the map so far is written")
     _report(m, out, f"with {m['planner']} (measurement model, no physics): walked {m['distance_walked_m']:.1f} m "
                     f"in {m['wall_time_s']:.1f} s wall, {m['paths_planned']} paths planned", "config.yaml")
-    return 0
+    return result.status if m["interrupted"] else 0
 
 
 def _report(m: dict, out, how: str, *extra_files: str) -> None:

@@ -224,7 +224,8 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
     each row has ``checkpoint_m, distance_m, recall, rmse, iou_stiff, false_positive_blobs``.
     Also ``footfalls`` (one dict per foothold measured: time, leg, sequence, x, y, rho (nan if
     rejected), accepted), ``poses`` (the base poses walked, (N, 3)) and ``time_s`` (the
-    kinematic walk's clock at the last foothold)."""
+    kinematic walk's clock at the last foothold) and ``interrupted`` (None, or ``SIGINT`` /
+    ``SIGTERM`` when a signal ended the walk early: everything up to it is in the result)."""
     t0 = time.perf_counter()
     # Every run stops at budget_m walked; single-path planners get their path with 1 m to
     # spare (a path's walk is a little shorter than its length: the follower cuts corners).
@@ -251,39 +252,44 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
                      "footholds": n_fh})
 
     snap = gmap.snapshot()
-    while marks:
-        out = planner.next_path(snap, state.pose, walked)
-        if out is None:
-            break
-        nodes, final = out
-        replans += 1
-        fh, state = walker.walk(Path.from_array(nodes, final=final), state)
-        step = np.hypot(*np.diff(fh.poses[:, :2], axis=0).T)
-        accepted, rho = model.measure(fh.xy)
-        for j, d in enumerate(step):
-            if not marks:  # budget walked: the run ends here
+    interrupted = None
+    try:
+        while marks:
+            out = planner.next_path(snap, state.pose, walked)
+            if out is None:
                 break
-            for i in range(3 * j, 3 * j + 3):
-                if accepted[i]:
-                    gmap.push(Observation(float(fh.time[i]), int(fh.legs[i]), float(fh.xy[i, 0]),
-                                          float(fh.xy[i, 1]), float(rho[i]), n_fh))
-                footfalls.append({"time": float(fh.time[i]), "leg": int(fh.legs[i]), "sequence": n_fh,
-                                  "x": float(fh.xy[i, 0]), "y": float(fh.xy[i, 1]),
-                                  "rho": float(rho[i]) if accepted[i] else math.nan, "accepted": int(accepted[i])})
-                n_fh += 1
-            poses.append(fh.poses[j + 1:j + 2])
-            walked += float(d)
-            while marks and walked >= marks[0] - 1e-9:
-                record(marks.pop(0), walked)
-        all_xy.append(fh.xy)
-        gmap.process()
-        snap = gmap.snapshot()
-        if final:
-            break
+            nodes, final = out
+            replans += 1
+            fh, state = walker.walk(Path.from_array(nodes, final=final), state)
+            step = np.hypot(*np.diff(fh.poses[:, :2], axis=0).T)
+            accepted, rho = model.measure(fh.xy)
+            for j, d in enumerate(step):
+                if not marks:  # budget walked: the run ends here
+                    break
+                for i in range(3 * j, 3 * j + 3):
+                    if accepted[i]:
+                        gmap.push(Observation(float(fh.time[i]), int(fh.legs[i]), float(fh.xy[i, 0]),
+                                              float(fh.xy[i, 1]), float(rho[i]), n_fh))
+                    footfalls.append({"time": float(fh.time[i]), "leg": int(fh.legs[i]), "sequence": n_fh,
+                                      "x": float(fh.xy[i, 0]), "y": float(fh.xy[i, 1]),
+                                      "rho": float(rho[i]) if accepted[i] else math.nan, "accepted": int(accepted[i])})
+                    n_fh += 1
+                poses.append(fh.poses[j + 1:j + 2])
+                walked += float(d)
+                while marks and walked >= marks[0] - 1e-9:
+                    record(marks.pop(0), walked)
+            all_xy.append(fh.xy)
+            gmap.process()
+            snap = gmap.snapshot()
+            if final:
+                break
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: the map measured so far is the result
+        interrupted = "SIGTERM" if type(e).__name__ == "Terminated" else "SIGINT"
+        marks = []
     for m in marks:  # the planner stopped early: the map stays as it is
         record(m, walked)
     return {"rows": rows, "walked_m": walked, "footholds": n_fh, "replans": replans,
             "wall_s": time.perf_counter() - t0, "map": gmap.snapshot(),
             "foothold_xy": np.concatenate(all_xy) if all_xy else np.zeros((0, 2)),
             "footfalls": footfalls, "poses": np.concatenate(poses),
-            "time_s": footfalls[-1]["time"] if footfalls else 0.0}
+            "time_s": footfalls[-1]["time"] if footfalls else 0.0, "interrupted": interrupted}

@@ -115,14 +115,33 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
         "distance_walked_m": r["walked_m"], "distance_budget_m": budget,
         "sim_time_s": r["time_s"], "wall_time_s": r["wall_s"],
         "realtime_factor": r["time_s"] / max(r["wall_s"], 1e-9), "paths_planned": r["replans"],
-        "planner_finished": True, "fell": False, "interrupted": False, "error": None,
+        "planner_finished": not r["interrupted"], "fell": False, "interrupted": bool(r["interrupted"]),
+        "error": None,
         "map_observations": int(smap.n_obs), "footfalls": len(rows),
         "accepted": int(sum(f["accepted"] for f in rows)),
     }
     metrics.update(score_run(smap, scenario, log))
     metrics["checkpoints"] = r["rows"]
     metrics["provenance"] = provenance(RunSpec("explore", config, scenario), started)
+    if r["interrupted"]:
+        metrics["signal"] = r["interrupted"]
     files = {}
+    from tercap_drake.runs.run import SignalShield
+    shield = SignalShield.take() if out else None  # a second signal does not cut the writes short
+    try:
+        _write_measurement_model_outputs(out, files, config, scenario, pc, smap, log, rows, r, metrics)
+    finally:
+        if shield is not None:
+            shield.release()
+    return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows, measurements=[], sequences=[],
+                     trajectory=np.column_stack([np.zeros(len(r["poses"])), r["poses"][:, :2],
+                                                 np.zeros((len(r["poses"]), 3)), r["poses"][:, 2]]),
+                     stiffness_map=smap)
+
+
+def _write_measurement_model_outputs(out, files, config, scenario, pc, smap, log, rows, r, metrics) -> None:
+    from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder, write_json
+    from tercap_drake.runs.run import write_config_yaml
     if out:
         files["config.yaml"] = write_config_yaml(out / "config.yaml", config)
         with CsvRecorder(out / "footfalls.csv", FOOTFALL_COLUMNS) as csv:
@@ -134,7 +153,3 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
         footfall_map(out / "footfalls.png", scenario, rows, walked, title=f"Footfall stiffness scores: {what}")
         files.update({name: out / name for name in ("footfalls.csv", "map.npz", "map.png", "footfalls.png")})
         files["metrics.json"] = write_json(out / "metrics.json", metrics)
-    return RunResult(metrics=metrics, out_dir=out, files=files, footfalls=rows, measurements=[], sequences=[],
-                     trajectory=np.column_stack([np.zeros(len(r["poses"])), r["poses"][:, :2],
-                                                 np.zeros((len(r["poses"]), 3)), r["poses"][:, 2]]),
-                     stiffness_map=smap)
