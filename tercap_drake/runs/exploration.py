@@ -17,7 +17,7 @@ from tercap_drake.mapping import map_scoring
 from tercap_drake.robot import scenario as scn
 from tercap_drake.runs.footfall_log import FootfallLog
 from tercap_drake.runs.plots import footfall_map, planner_words, words
-from tercap_drake.runs.walking import write_map_outputs
+from tercap_drake.runs.trajectory import write_map_outputs
 
 
 def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> dict:

@@ -197,7 +197,7 @@ class Run:
 
     def _build(self, spec: RunSpec, meshcat) -> None:
         from tercap_drake.runs.footfall_log import FootfallLog
-        from tercap_drake.runs.walking import TrajectoryRecorder
+        from tercap_drake.runs.trajectory import TrajectoryRecorder
         cfg, pcfg = spec.config, spec.config.perception
         event_sink = spec.event_sink or (self.writer.write_event if self.writer is not None else None)
         self.pipe = pipe = wiring.Pipeline(DiagramBuilder(), meshcat=meshcat)
@@ -270,7 +270,7 @@ class Run:
         return p.Eval(ctx) if p.HasValue(ctx) else None
 
     def default_duration(self) -> float:
-        from tercap_drake.runs.walking import estimate_duration
+        from tercap_drake.runs.trajectory import estimate_duration
         if self.spec.duration:
             return float(self.spec.duration)
         if self.spec.path is not None:
@@ -416,7 +416,7 @@ class Run:
                 self._shield = None
 
     def _finish(self, metrics: dict, map_title: str, footfalls_title: str) -> RunResult:
-        from tercap_drake.runs.walking import write_map_outputs
+        from tercap_drake.runs.trajectory import write_map_outputs
         failed: list[OSError] = [self._write_error] if self._write_error is not None else []
 
         def attempt(write, *a, **kw):
