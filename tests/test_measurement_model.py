@@ -116,6 +116,46 @@ def test_tiny_sweep_end_to_end(tmp_path):
     assert (tmp_path / "recall_vs_distance.png").stat().st_size > 10_000
 
 
+def _sweep_rows(path):
+    """sweep.csv's rows without the wall time, in a fixed order."""
+    import csv
+    with open(path, newline="") as fh:
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
+    return sorted(rows, key=lambda r: (r["arena"], r["planner"], r["seed"], float(r["checkpoint_m"])))
+
+
+TINY = ["--scenarios", "2", "--budget-frac", "0.06", "--iterations", "2", "--population", "4",
+        "--checkpoints", "2", "--planners", "cmaes,lawnmower"]
+
+
+def test_sweep_on_a_local_dask_cluster_gives_the_rows_of_one_process(tmp_path):
+    """`tercap sweep --backend dask` (a real distributed.LocalCluster of 2 worker processes)
+    writes the very rows `--workers 1` (loky, in this process) writes: the jobs are pure."""
+    from tercap_drake.cli import main
+    assert main(["sweep", *TINY, "--backend", "dask", "--workers", "2", "--out", str(tmp_path / "dask")]) == 0
+    assert main(["sweep", *TINY, "--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    dask_rows = _sweep_rows(tmp_path / "dask" / "sweep.csv")
+    assert len(dask_rows) == 2 * 2 * 2 and dask_rows == _sweep_rows(tmp_path / "one" / "sweep.csv")
+    summary = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert set(summary["planners"]) == {"cmaes", "lawnmower"} and summary["arenas"] == 2
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: only with --backend dask"),
+    (["--backend", "ray"], "argument --backend: invalid choice: 'ray'"),
+])
+def test_sweep_backend_flags_are_usage_errors(tmp_path, capsys, argv, message):
+    """Exit 2 with one error line (argparse's own errors come after its usage line), nothing run."""
+    from tercap_drake.cli import main
+    try:
+        code = main(["sweep", *TINY, *argv, "--out", str(tmp_path / "o")])
+    except SystemExit as e:  # argparse
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and message in err[-1] and "Traceback" not in "".join(err)
+    assert not (tmp_path / "o").exists()
+
+
 def test_explore_measurement_model_end_to_end(tmp_path, capsys):
     """`tercap explore --measurement-model`: the issue's metrics keys, the footfalls it wrote are
     the ones the map holds and read the ground truth under them, and nothing simulated is

@@ -2,11 +2,14 @@
 
 Each job is one (arena, planner, seed): ``random_arena.random_scenario(arena)`` walked in
 closed loop by ``measurement_model.run_measurement_model`` with a distance budget of
-``--budget-frac`` of the arena's full predetermined lawnmower. Jobs run in a process pool
-(``spawn``: each worker builds its own objects); rows are written to ``sweep.csv`` as jobs
+``--budget-frac`` of the arena's full predetermined lawnmower. Jobs go through
+``joblib.Parallel``: ``--backend loky`` (processes on this machine; each worker builds its own
+objects) or ``--backend dask`` (joblib's Dask backend on a ``distributed`` cluster, started with
+``dask scheduler`` / ``dask worker``, or a local one); rows are written to ``sweep.csv`` as jobs
 finish, then ``summary.json`` and ``recall_vs_distance.png``. docs/commands/sweep.md.
 """
 
+import contextlib
 import dataclasses
 import pathlib
 
@@ -17,6 +20,8 @@ HELP = "planner study over many random arenas with the fast measurement model"
 COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m", "recall", "rmse",
            "iou_stiff", "false_positive_blobs", "footholds", "objects", "replans", "wall_s"]
 
+
+BACKENDS = ("loky", "dask")
 
 #: the most arenas (and seeds per arena) a sweep takes: its job list is built up front (a
 #: measurement-model run takes seconds, so 100 000 of them is already weeks)
@@ -34,7 +39,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--checkpoints", type=common.positive_int, default=10, help="map scores per run (default 10)")
     parser.add_argument("--iterations", type=common.positive_int, default=None, help="CMA-ES iterations n (default: thesis 100)")
     parser.add_argument("--population", type=common.positive_int, default=None, help="CMA-ES population p (default: thesis 10)")
-    parser.add_argument("--workers", type=common.positive_int, default=2, help="worker processes (1: in this process; default 2)")
+    parser.add_argument("--workers", type=common.positive_int, default=2,
+                        help="loky: worker processes (1: in this process); dask without --scheduler: the local "
+                             "cluster's workers (default 2)")
+    parser.add_argument("--backend", choices=BACKENDS, default="loky",
+                        help="joblib backend: loky (processes on this machine) or dask (a Dask distributed "
+                             "cluster; default loky)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="with --backend dask: the scheduler's address (e.g. tcp://10.0.0.1:8786, as "
+                             "`dask scheduler` prints it); default: a local cluster of --workers processes")
     parser.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
 
 
@@ -54,6 +67,47 @@ def _job(job: tuple) -> list[dict]:
     base = {"arena": arena, "planner": planner, "seed": seed, "budget_m": budget, "objects": len(sc.buried),
             "replans": r["replans"], "wall_s": r["wall_s"]}
     return [{**base, **row} for row in r["rows"]]
+
+
+@contextlib.contextmanager
+def _dask_client(scheduler: str | None, workers: int):
+    """A ``distributed.Client`` on the scheduler at ``scheduler``, or on a ``LocalCluster`` of
+    ``workers`` single-threaded processes that lives as long as the client."""
+    from tercap_drake.config import ConfigError
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as e:
+        raise ConfigError(f"--backend dask needs dask[distributed] ({e}): pip install 'tercap-drake[cluster]'")
+    import logging
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # not its INFO lines between the runs
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            target = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                      dashboard_address=None))
+        else:
+            target = scheduler
+        try:
+            client = stack.enter_context(Client(target, timeout="20s"))
+        except (OSError, TimeoutError, ValueError) as e:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: {e})")
+        yield client
+
+
+def results(jobs: list, backend: str = "loky", workers: int = 2, scheduler: str | None = None):
+    """The jobs' results (lists of rows) as they finish, in any order: one ``joblib.Parallel``
+    on the loky backend (``workers`` processes; 1 runs them in this process) or on joblib's Dask
+    backend (every worker of the cluster)."""
+    import joblib
+    with contextlib.ExitStack() as stack:
+        if backend == "dask":
+            stack.enter_context(_dask_client(scheduler, workers))
+            stack.enter_context(joblib.parallel_config(backend="dask"))
+            n_jobs = -1
+        else:
+            n_jobs = workers
+            stack.enter_context(joblib.parallel_config(backend="loky"))
+        yield from joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered")(
+            joblib.delayed(_job)(j) for j in jobs)
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -138,6 +192,8 @@ def run(args) -> int:
     if args.first_scenario + args.scenarios - 1 > common.MAX_SEED:
         raise ConfigError(f"--first-scenario {args.first_scenario} + --scenarios {args.scenarios}: arena seeds "
                           f"must stay at most {common.MAX_SEED}")
+    if args.scheduler is not None and args.backend != "dask":
+        raise ConfigError(f"--scheduler {args.scheduler}: only with --backend dask")
     out = common.make_out_dir(args.out)
     jobs = [(a, p, s, args.budget_frac, args.checkpoints, overrides)
             for a in range(args.first_scenario, args.first_scenario + args.scenarios)
@@ -150,14 +206,8 @@ def run(args) -> int:
                 csv.write(row)
             rows.extend(result)
             bar(bar.done + 1)
-        if args.workers <= 1:
-            for j in jobs:
-                take(_job(j))
-        else:
-            import multiprocessing
-            with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
-                for result in pool.imap_unordered(_job, jobs):
-                    take(result)
+        for result in results(jobs, args.backend, args.workers, args.scheduler):
+            take(result)
     bar.close()
     summary = summarise(rows)
     summary.update({"budget_frac": args.budget_frac, "planner_overrides": overrides})
