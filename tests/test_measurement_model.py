@@ -140,6 +140,42 @@ def test_sweep_on_a_local_dask_cluster_gives_the_rows_of_one_process(tmp_path):
     assert set(summary["planners"]) == {"cmaes", "lawnmower"} and summary["arenas"] == 2
 
 
+def test_sweep_resume_runs_only_what_is_missing_and_duplicates_nothing(tmp_path, capsys):
+    """A sweep.csv cut by a crash (two runs complete, a third with one of its two checkpoint
+    rows, then half a line) resumed with --resume: the complete runs are kept as they were
+    (their wall_s too: not re-run), the others run, and the file ends up with the rows of an
+    uninterrupted sweep, each once. A file from another budget is refused."""
+    import shutil
+
+    from tercap_drake.cli import main
+    assert main(["sweep", *TINY, "--workers", "1", "--out", str(tmp_path / "full")]) == 0
+    lines = (tmp_path / "full" / "sweep.csv").read_text().splitlines(keepends=True)
+    header, body = lines[0], sorted(lines[1:])  # sorted: each run's two rows together
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "sweep.csv").write_text(header + "".join(body[:5]) + body[5][:30])
+    capsys.readouterr()
+    assert main(["sweep", *TINY, "--workers", "1", "--resume", "--out", str(cut)]) == 0
+    assert "resume: 2 runs already complete" in capsys.readouterr().out
+    got, want = _sweep_rows(cut / "sweep.csv"), _sweep_rows(tmp_path / "full" / "sweep.csv")
+    assert got == want and len(want) == 8
+    keys = [(r["arena"], r["planner"], r["seed"], r["checkpoint_m"]) for r in got]
+    assert len(set(keys)) == len(keys)
+    kept = [ln for ln in (cut / "sweep.csv").read_text().splitlines(keepends=True) if ln in body[:4]]
+    assert len(kept) == 4  # the complete runs' lines, byte for byte (wall_s included)
+    summary = json.loads((cut / "summary.json").read_text())
+    assert summary["planners"]["cmaes"]["runs"] == 2 and summary["paired"]["cmaes_vs_lawnmower"]["pairs"] == 2
+    # resuming a finished study runs nothing and changes no row
+    before = (cut / "sweep.csv").read_text()
+    assert main(["sweep", *TINY, "--workers", "1", "--resume", "--out", str(cut)]) == 0
+    assert (cut / "sweep.csv").read_text() == before
+    # another study's file: a usage error, the file untouched
+    shutil.copy(tmp_path / "full" / "sweep.csv", tmp_path / "full" / "keep.csv")
+    assert main(["sweep", *TINY, "--budget-frac", "0.07", "--resume", "--out", str(tmp_path / "full")]) == 2
+    assert "not --budget-frac 0.07 of its lawnmower" in capsys.readouterr().err
+    assert (tmp_path / "full" / "sweep.csv").read_text() == (tmp_path / "full" / "keep.csv").read_text()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: only with --backend dask"),
     (["--backend", "ray"], "argument --backend: invalid choice: 'ray'"),

@@ -48,7 +48,54 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="with --backend dask: the scheduler's address (e.g. tcp://10.0.0.1:8786, as "
                              "`dask scheduler` prints it); default: a local cluster of --workers processes")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the (arena, planner, seed) runs already complete in OUT/sweep.csv, run only "
+                             "the others and append their rows")
     parser.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
+
+
+INT_COLUMNS = ("arena", "seed", "footholds", "objects", "replans", "false_positive_blobs")
+
+
+def read_rows(path) -> list[dict]:
+    """The rows of a sweep.csv, numbers parsed (ints for the counts, an empty field nan); a
+    row with a field missing or unreadable, or a last line without its newline (cut by a crash),
+    is left out. ConfigError if the header is not :data:`COLUMNS`."""
+    import csv
+    import io
+    import math
+
+    from tercap_drake.config import ConfigError
+    text = pathlib.Path(path).read_text()
+    if not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    reader = csv.DictReader(io.StringIO(text))
+    if reader.fieldnames is not None and reader.fieldnames != COLUMNS:
+        raise ConfigError(f"{path}: not a sweep.csv (columns {reader.fieldnames}, expected {COLUMNS})")
+
+    def value(k, v):
+        if k == "planner":
+            return v
+        if k in INT_COLUMNS:
+            return int(v)
+        return math.nan if v == "" else float(v)
+    rows = []
+    for r in reader:
+        try:
+            rows.append({k: value(k, r[k]) for k in COLUMNS})
+        except (TypeError, ValueError):
+            continue
+    return rows
+
+
+def complete_runs(rows: list[dict], checkpoints: int) -> dict:
+    """{(arena, planner, seed): its rows} for the runs with exactly ``checkpoints`` rows, one per
+    checkpoint (a run's rows are written together when it finishes; fewer means it was cut)."""
+    runs: dict = {}
+    for r in rows:
+        runs.setdefault((r["arena"], r["planner"], r["seed"]), []).append(r)
+    return {k: sorted(v, key=lambda r: r["checkpoint_m"]) for k, v in runs.items()
+            if len(v) == checkpoints and len({r["checkpoint_m"] for r in v}) == checkpoints}
 
 
 def _job(job: tuple) -> list[dict]:
@@ -181,6 +228,41 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     save(fig, path, dpi=120)
 
 
+def _resume(path: pathlib.Path, args) -> list[dict]:
+    """The complete runs' rows of an earlier sweep.csv; the file is rewritten with only them
+    when it holds anything else (a run cut by a crash, a half-written line), so the rows appended
+    after them are never duplicates. A complete run whose budget is not ``--budget-frac`` of its
+    arena's lawnmower is a usage error (another study's file)."""
+    import math
+
+    from tercap_drake.config import ConfigError
+    from tercap_drake.planning.measurement_model import full_lawnmower_length
+    from tercap_drake.robot.random_arena import random_scenario
+    from tercap_drake.runs.records import atomic_file
+    if not path.exists():
+        return []
+    rows = read_rows(path)
+    runs = complete_runs(rows, args.checkpoints)
+    budgets = {a: rs[0]["budget_m"] for (a, _, _), rs in runs.items()}
+    for a, b in sorted(budgets.items()):
+        want = args.budget_frac * full_lawnmower_length(random_scenario(a))
+        if not math.isclose(b, want, rel_tol=1e-9):
+            raise ConfigError(f"--resume: {path} has arena {a} with budget {b:.3f} m, not --budget-frac "
+                              f"{args.budget_frac} of its lawnmower ({want:.3f} m): another study's file")
+    kept = [r for k in sorted(runs, key=str) for r in runs[k]]
+    with open(path, newline="") as fh:
+        lines = sum(1 for _ in fh) - 1
+    if lines != len(kept):
+        import csv
+
+        from tercap_drake.runs.records import csv_value
+        with atomic_file(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            w.writerows([csv_value(r[c]) for c in COLUMNS] for r in kept)
+    return kept
+
+
 def run(args) -> int:
     from tercap_drake.config import ConfigError
     from tercap_drake.runs.records import CsvRecorder, write_json
@@ -198,9 +280,14 @@ def run(args) -> int:
     jobs = [(a, p, s, args.budget_frac, args.checkpoints, overrides)
             for a in range(args.first_scenario, args.first_scenario + args.scenarios)
             for s in range(1, args.seeds + 1) for p in planners]
-    rows = []
+    rows = _resume(out / "sweep.csv", args) if args.resume else []
+    done = {(r["arena"], r["planner"], r["seed"]) for r in rows}
+    if done:
+        print(f"resume: {len(done)} runs already complete in {out / 'sweep.csv'}, "
+              f"{sum(j[:3] not in done for j in jobs)} to run")
+    jobs = [j for j in jobs if j[:3] not in done]
     bar = common.SimProgress(len(jobs), "sweep", unit="runs")
-    with CsvRecorder(out / "sweep.csv", COLUMNS) as csv:
+    with CsvRecorder(out / "sweep.csv", COLUMNS, append=args.resume) as csv:
         def take(result):
             for row in result:
                 csv.write(row)

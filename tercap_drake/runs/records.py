@@ -29,15 +29,18 @@ FOOTFALL_COLUMNS = ["time", "leg", "sequence", "x", "y", "K", "rse", "mse", "rho
 
 
 class CsvRecorder:
-    """Appends rows to a CSV file, flushing each one."""
+    """Writes rows to a CSV file, flushing each one. ``append``: add to the file's rows (the
+    header is written only if the file is new or empty)."""
 
-    def __init__(self, path: str | pathlib.Path, columns: list[str]):
+    def __init__(self, path: str | pathlib.Path, columns: list[str], append: bool = False):
         self.path = pathlib.Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.columns = list(columns)
-        self._f = open(self.path, "w", newline="")
+        fresh = not append or not self.path.exists() or self.path.stat().st_size == 0
+        self._f = open(self.path, "w" if not append else "a", newline="")
         self._w = csv.writer(self._f)
-        self._w.writerow(self.columns)
+        if fresh:
+            self._w.writerow(self.columns)
         self._f.flush()
         self.rows = 0
 
@@ -46,7 +49,7 @@ class CsvRecorder:
             values = [row.get(c, "") for c in self.columns]
         else:
             values = list(row)
-        self._w.writerow([_fmt(v) for v in values])
+        self._w.writerow([csv_value(v) for v in values])
         self._f.flush()
         self.rows += 1
 
@@ -61,7 +64,8 @@ class CsvRecorder:
         self.close()
 
 
-def _fmt(v):
+def csv_value(v):
+    """A value as :class:`CsvRecorder` writes it (bools 0/1, floats by repr, nan empty)."""
     if isinstance(v, (bool, np.bool_)):
         return int(bool(v))
     if isinstance(v, (float, np.floating)):
