@@ -176,6 +176,37 @@ def test_sweep_resume_runs_only_what_is_missing_and_duplicates_nothing(tmp_path,
     assert (tmp_path / "full" / "sweep.csv").read_text() == (tmp_path / "full" / "keep.csv").read_text()
 
 
+def test_sweep_summarise_merges_shards_into_the_summary_of_one_sweep(tmp_path, capsys):
+    """Arenas 0 and 1 run as two shards and merged with --summarise give the summary.json of
+    one sweep over both (the figure too); a shard overlapping another merges its equal rows once;
+    shards that disagree on a run, or a folder without sweep.csv, are usage errors."""
+    from tercap_drake.cli import main
+    one = TINY[2:]  # TINY without its "--scenarios 2"
+    assert main(["sweep", *TINY, "--workers", "1", "--out", str(tmp_path / "both")]) == 0
+    assert main(["sweep", *one, "--scenarios", "1", "--workers", "1", "--out", str(tmp_path / "s0")]) == 0
+    assert main(["sweep", *one, "--scenarios", "1", "--first-scenario", "1", "--workers", "1",
+                 "--out", str(tmp_path / "s1")]) == 0
+    want = json.loads((tmp_path / "both" / "summary.json").read_text())
+    for shards in (["s0", "s1"], ["s0", "both", "s1"]):
+        out = tmp_path / "merged"
+        assert main(["sweep", "--summarise", *[str(tmp_path / d) for d in shards], "--out", str(out)]) == 0
+        got = json.loads((out / "summary.json").read_text())
+        assert got.pop("shards") == [str(tmp_path / d) for d in shards]
+        assert got == want and (out / "recall_vs_distance.png").stat().st_size > 10_000
+    assert want["arenas"] == 2 and want["planners"]["cmaes"]["runs"] == 2
+    csv1 = tmp_path / "s1" / "sweep.csv"
+    lines = csv1.read_text().splitlines(keepends=True)
+    f = lines[1].split(",")
+    f[0] = "0"  # arena 1's first row now claims to be arena 0's, with other numbers
+    csv1.write_text(lines[0] + ",".join(f) + "".join(lines[2:]))
+    capsys.readouterr()
+    assert main(["sweep", "--summarise", str(tmp_path / "s0"), str(tmp_path / "s1"), "--out", str(tmp_path / "m2")]) == 2
+    err = capsys.readouterr().err
+    assert f"--summarise {tmp_path / 's1'}: arena 0, " in err and "differs" in err
+    assert main(["sweep", "--summarise", str(tmp_path / "nothing"), "--out", str(tmp_path / "m3")]) == 2
+    assert f"--summarise {tmp_path / 'nothing'}: no sweep.csv there" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: only with --backend dask"),
     (["--backend", "ray"], "argument --backend: invalid choice: 'ray'"),

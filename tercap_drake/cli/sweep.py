@@ -51,6 +51,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the (arena, planner, seed) runs already complete in OUT/sweep.csv, run only "
                              "the others and append their rows")
+    parser.add_argument("--summarise", nargs="+", default=None, metavar="DIR",
+                        help="run nothing: merge the sweep.csv of these folders (shards of one study) into one "
+                             "summary.json and recall_vs_distance.png in --out")
     parser.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
 
 
@@ -263,9 +266,70 @@ def _resume(path: pathlib.Path, args) -> list[dict]:
     return kept
 
 
+def merge_shards(dirs) -> tuple[list[dict], dict]:
+    """The rows of the shards' sweep.csv, each (arena, planner, seed, checkpoint) once, and
+    what their summary.json files say of the study (budget_frac, planner_overrides: one value
+    if they agree, else the list). A row found in two shards must agree (wall_s aside), else
+    ConfigError: the shards are of different studies."""
+    import json
+
+    from tercap_drake.config import ConfigError
+    rows, seen, settings = [], {}, {"budget_frac": [], "planner_overrides": []}
+    for d in dirs:
+        path = pathlib.Path(d) / "sweep.csv"
+        if not path.is_file():
+            raise ConfigError(f"--summarise {d}: no sweep.csv there")
+        for r in read_rows(path):
+            key = (r["arena"], r["planner"], r["seed"], r["checkpoint_m"])
+            same = {k: v for k, v in r.items() if k != "wall_s"}
+            if key in seen:
+                if seen[key] != same:
+                    raise ConfigError(f"--summarise {d}: arena {key[0]}, {key[1]}, seed {key[2]} differs from "
+                                      "the same run in an earlier folder (shards of different studies?)")
+                continue
+            seen[key] = same
+            rows.append(r)
+        try:
+            s = json.loads((pathlib.Path(d) / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        for k in settings:
+            if k in s and s[k] not in settings[k]:
+                settings[k].append(s[k])
+    if not rows:
+        raise ConfigError(f"--summarise {' '.join(map(str, dirs))}: no complete rows in their sweep.csv")
+    return rows, {k: (v[0] if len(v) == 1 else v) for k, v in settings.items() if v}
+
+
+def report(rows: list[dict], out: pathlib.Path, extra: dict) -> dict:
+    """Writes summary.json (with ``extra``) and recall_vs_distance.png, prints the table."""
+    from tercap_drake.runs.records import write_json
+    summary = summarise(rows)
+    summary.update(extra)
+    write_json(out / "summary.json", summary)
+    plot(rows, out / "recall_vs_distance.png")
+    for p, e in summary["planners"].items():
+        print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
+              f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
+              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})")
+    for k, v in summary.get("paired", {}).items():
+        lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
+        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost}, "
+              f"lower rmse {v['rmse_wins']} of {v['pairs']}")
+    return summary
+
+
 def run(args) -> int:
     from tercap_drake.config import ConfigError
-    from tercap_drake.runs.records import CsvRecorder, write_json
+    from tercap_drake.runs.records import CsvRecorder
+    if args.summarise:
+        if args.resume:
+            raise ConfigError("--summarise runs nothing: not with --resume")
+        rows, settings = merge_shards(args.summarise)
+        out = common.make_out_dir(args.out)
+        report(rows, out, {**settings, "shards": [str(d) for d in args.summarise]})
+        print(f"summary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
+        return 0
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     bad = [p for p in planners if p not in ("cmaes", "adaptive", "lawnmower")]
     if bad or not planners:
@@ -296,17 +360,6 @@ def run(args) -> int:
         for result in results(jobs, args.backend, args.workers, args.scheduler):
             take(result)
     bar.close()
-    summary = summarise(rows)
-    summary.update({"budget_frac": args.budget_frac, "planner_overrides": overrides})
-    write_json(out / "summary.json", summary)
-    plot(rows, out / "recall_vs_distance.png")
-    for p, e in summary["planners"].items():
-        print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
-              f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
-              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})")
-    for k, v in summary.get("paired", {}).items():
-        lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
-        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost}, "
-              f"lower rmse {v['rmse_wins']} of {v['pairs']}")
+    report(rows, out, {"budget_frac": args.budget_frac, "planner_overrides": overrides})
     print(f"csv: {out / 'sweep.csv'}\nsummary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
     return 0
