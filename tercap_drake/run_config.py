@@ -107,7 +107,7 @@ class RunConfig:
         from tercap_drake.hardware_interface.hebi_system import validate_config
         from tercap_drake.mapping.gp_map import COMBINES
         from tercap_drake.perception.efsm import Phase
-        from tercap_drake.planning.planner import PLANNERS
+        from tercap_drake.planning.planner import LOCAL_PLANNERS, PLANNERS, canonical_planner
         from tercap_drake.planning.planner_objective import MATERN_NUS
         from tercap_drake.robot.daisy import NUM_LEGS
         checks = [("perception.contact", self.perception.contact.validate),
@@ -138,7 +138,7 @@ class RunConfig:
             raise ConfigError(f"planner.worker: expected one of {', '.join(WORKERS)}, got {self.planner.worker!r}")
         if self.planner.kind not in PLANNERS:
             raise ConfigError(f"planner.kind: expected one of {', '.join(PLANNERS)}, got {self.planner.kind!r}")
-        if self.planner.kind in ("cmaes", "adaptive") and m.nu not in MATERN_NUS:
+        if canonical_planner(self.planner.kind) in LOCAL_PLANNERS and m.nu not in MATERN_NUS:
             raise ConfigError(f"mapping.nu: the CMA-ES planner's objective supports Matern nu "
                               f"{', '.join(map(str, MATERN_NUS))}, got {m.nu!r}")
         if len(self.perception.extractor.t_k) != NUM_LEGS:

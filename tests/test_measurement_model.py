@@ -111,9 +111,27 @@ def test_tiny_sweep_end_to_end(tmp_path):
     rows = (tmp_path / "sweep.csv").read_text().strip().splitlines()
     assert rows[0].split(",") == sweep.COLUMNS and len(rows) == 1 + 2 * 3 * 3
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["planners"]) == {"cmaes", "adaptive", "lawnmower"} and summary["arenas"] == 2
+    assert set(summary["planners"]) == {"cmaes", "cmaes_value_weighted", "lawnmower"} and summary["arenas"] == 2
     assert summary["planners"]["cmaes"]["runs"] == 2 and "cmaes_vs_lawnmower" in summary["paired"]
     assert (tmp_path / "recall_vs_distance.png").stat().st_size > 10_000
+
+
+def test_sweep_runs_the_baselines_and_names_the_alias_by_what_it_does(tmp_path):
+    """--planners adaptive,greedy,random,lawnmower: rows of the value-weighted planner under its
+    name (the alias given twice runs once), greedy and random walk the budget like CMA-ES (their
+    last path cut at it), and the value-weighted rows are those of its own name."""
+    from tercap_drake.cli import main
+    tiny = TINY[:-2]  # TINY without its --planners
+    assert main(["sweep", *tiny, "--planners", "adaptive,greedy,random,lawnmower,cmaes_value_weighted",
+                 "--workers", "1", "--out", str(tmp_path / "a")]) == 0
+    rows = _sweep_rows(tmp_path / "a" / "sweep.csv")
+    assert {r["planner"] for r in rows} == {"cmaes_value_weighted", "greedy", "random", "lawnmower"}
+    assert len(rows) == 2 * 4 * 2
+    for r in rows:
+        if r["planner"] in ("greedy", "random") and float(r["checkpoint_m"]) == float(r["budget_m"]):
+            assert float(r["budget_m"]) - 1e-6 <= float(r["distance_m"]) <= float(r["budget_m"]) + 0.16
+    assert main(["sweep", *tiny, "--planners", "cmaes_value_weighted", "--workers", "1", "--out", str(tmp_path / "b")]) == 0
+    assert _sweep_rows(tmp_path / "b" / "sweep.csv") == [r for r in rows if r["planner"] == "cmaes_value_weighted"]
 
 
 def _sweep_rows(path):

@@ -381,3 +381,88 @@ def test_a_slow_replan_on_the_wall_clock_never_holds_the_update():
         system.ExecuteForcedEvents(ctx)
     p = system.GetOutputPort("path").Eval(ctx)
     assert p.id == 1 and p.final and len(p.nodes) == 2
+
+
+def _observed_along(sc, xs, y, gp):
+    """A map of the scenario with every leg's readings along the line y from xs[0] to xs[1]."""
+    m = StiffnessGpMap(gp, scn.map_grid(sc))
+    for i, x in enumerate(np.linspace(*xs, 40)):
+        for leg in range(6):
+            for dy in (-0.3, 0.0, 0.3):
+                m.push(Observation(float(i), leg, float(x), y + dy, 1.0))
+    m.process()
+    return m.snapshot()
+
+
+def test_greedy_planner_takes_the_best_fixed_local_path_by_the_objective():
+    """With the map sure along the straight way ahead, the greedy planner's local path is the
+    candidate of least fitness among greedy_candidates (checked against all of them), it leaves
+    the measured line, and its trace is below the straight path's."""
+    from tercap_drake.planning.planner import GreedyPlanner, greedy_candidates, make_planner
+    sc = scn.load_scenario("majority_mattress")
+    gp = GpMapConfig()
+    start = (0.6, 0.6, 0.0)
+    planner = make_planner("greedy", PlannerConfig(distance_budget=10.0), sc.arena.size, start, gp=gp)
+    assert isinstance(planner, GreedyPlanner) and planner.cfg.objective == "cmaes"
+    X = greedy_candidates(planner.cfg.nodes)
+    assert X.shape == (17, 6) and len(np.unique(X, axis=0)) == 17
+    snap = _observed_along(sc, (0.6, 2.2), 0.6, gp)
+    state = WalkState(start, planner.swing_tripod)
+    B = planner.cfg.budget
+    end = cut_at(planner.global_path, planner.cfg.horizon)[-1]
+    f, tr = planner.local.fitness(planner.local.objective(snap, state, end, B, 0.0), X, state, end, B)
+    nodes, final = planner.next_path(snap, start, 0.0)
+    assert not final and planner.last.evaluations == 17
+    i = int(np.argmin(f))
+    assert planner.last.objective == pytest.approx(f[i]) and f[i] < f[0]
+    assert np.allclose(nodes, planner.local.nodes(X[i], start, end, B))
+    assert tr[i] < tr[0] and np.abs(nodes[:, 1] - 0.6).max() > 0.1
+
+
+def test_random_planner_is_seeded_reachable_and_blind_to_the_map():
+    """The random baseline: the same seed gives the same paths, another seed others; the map
+    plays no part; every local path keeps to the budget B and to the arena's body margin."""
+    from tercap_drake.mapping.mapper import prior_map
+    from tercap_drake.planning.planner import make_planner
+    sc = scn.load_scenario("majority_mattress")
+    gp = GpMapConfig()
+    start = (0.6, 0.6, 0.0)
+
+    def walk(seed, snap, n=5):
+        p = make_planner("random", PlannerConfig(seed=seed, distance_budget=10.0), sc.arena.size, start, gp=gp)
+        out, pose = [], start
+        for k in range(n):
+            nodes, _ = p.next_path(snap, pose, 0.8 * k)
+            out.append(nodes)
+            pose = tuple(nodes[-1])
+        return out, p
+    prior = prior_map(gp, scn.map_grid(sc))
+    a, p = walk(3, prior)
+    b, _ = walk(3, _observed_along(sc, (0.6, 2.2), 0.6, gp))
+    c, _ = walk(4, prior)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not any(np.allclose(x, y) for x, y in zip(a, c))
+    m = p.cfg.body_margin
+    for nodes in a + c:
+        assert polyline_length(nodes) <= p.cfg.budget + 1e-9
+        assert (nodes[1:-1, :2] >= m - 1e-9).all() and (nodes[1:-1, :2] <= np.array(sc.arena.size) - m + 1e-9).all()
+
+
+def test_adaptive_is_an_alias_of_the_value_weighted_planner():
+    from tercap_drake.mapping.mapper import prior_map
+    from tercap_drake.planning.planner import PLANNERS, CmaesPlanner, make_planner
+    sc = scn.load_scenario("majority_mattress")
+    assert {"adaptive", "cmaes_value_weighted", "greedy", "random"} <= set(PLANNERS)
+    cfg = PlannerConfig(iterations=3, distance_budget=10.0)
+    snap = _observed_along(sc, (0.6, 2.2), 0.6, GpMapConfig())
+    paths = []
+    for kind in ("adaptive", "cmaes_value_weighted"):
+        p = make_planner(kind, cfg, sc.arena.size, (0.6, 0.6, 0.0))
+        assert isinstance(p, CmaesPlanner) and p.cfg.objective == "cmaes_value_weighted"
+        paths.append(p.next_path(snap, (0.6, 0.6, 0.0), 0.0)[0])
+    assert np.array_equal(*paths)
+    assert np.array_equal(cell_weights(snap, PlannerConfig(objective="adaptive")),
+                          cell_weights(snap, PlannerConfig(objective="cmaes_value_weighted")))
+    assert cell_weights(prior_map(GpMapConfig(), scn.map_grid(sc)), PlannerConfig(objective="cmaes")) is None
+    PlannerConfig(objective="adaptive").validate()
+    assert PlannerSystemConfig().kind == "adaptive"  # the main job's default, unchanged

@@ -3,15 +3,16 @@
 from tercap_drake.cli import common
 
 HELP = "the main job: closed-loop exploration with the GP map and the CMA-ES planner"
-PLANNERS = ("cmaes", "adaptive", "lawnmower")
+PLANNERS = ("cmaes", "cmaes_value_weighted", "adaptive", "greedy", "random", "lawnmower")
 
 
 def add_arguments(parser) -> None:
     common.add_scenario_arg(parser, "majority_mattress")
     parser.add_argument("--planner", choices=PLANNERS, default=None,
-                        help="cmaes (thesis objective, eq. 12), adaptive (variance weighted by the "
-                             "chance of stiff ground) or lawnmower (the thesis' predetermined path); "
-                             "default: the config's planner.kind (adaptive)")
+                        help="cmaes (thesis objective, eq. 12), cmaes_value_weighted (alias adaptive: "
+                             "variance weighted by how undecided the stiff call is), greedy (the best of fixed "
+                             "local paths), random (random local paths) or lawnmower (the thesis' "
+                             "predetermined path); default: the config's planner.kind (adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
                         help="distance to walk [m] (default: the config's planner.planner.distance_budget, 12 m)")
     parser.add_argument("--seed", type=common.seed_int, default=None,

@@ -8,7 +8,7 @@ from tercap_drake.cli import common
 from tercap_drake.locomotion import paths
 
 HELP = "run the pipeline on a HEBI Daisy (or hebi-py's imitation group, or the simulated Daisy in the loop)"
-PLANNERS = ("cmaes", "adaptive", "lawnmower")
+PLANNERS = ("cmaes", "cmaes_value_weighted", "adaptive", "lawnmower")
 
 
 def add_arguments(parser) -> None:

@@ -22,6 +22,7 @@ COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m",
 
 
 BACKENDS = ("loky", "dask")
+SWEEP_PLANNERS = ("cmaes", "cmaes_value_weighted", "greedy", "random", "lawnmower")
 
 #: the most arenas (and seeds per arena) a sweep takes: its job list is built up front (a
 #: measurement-model run takes seconds, so 100 000 of them is already weeks)
@@ -31,8 +32,9 @@ MAX_RUNS = 100_000
 def add_arguments(parser) -> None:
     parser.add_argument("--scenarios", type=common.int_up_to(MAX_RUNS, "arenas"), default=20, help="number of random arenas (default 20)")
     parser.add_argument("--first-scenario", type=common.seed0_int, default=0, help="seed of the first arena (default 0)")
-    parser.add_argument("--planners", default="cmaes,adaptive,lawnmower",
-                        help="comma-separated: cmaes, adaptive, lawnmower (default: all three)")
+    parser.add_argument("--planners", default="cmaes,cmaes_value_weighted,lawnmower",
+                        help=f"comma-separated: {', '.join(SWEEP_PLANNERS)} (adaptive: an alias of "
+                             "cmaes_value_weighted; default: cmaes,cmaes_value_weighted,lawnmower)")
     parser.add_argument("--seeds", type=common.int_up_to(MAX_RUNS, "seeds"), default=1, help="seeds per arena and planner (default 1)")
     parser.add_argument("--budget-frac", type=common.positive_float, default=0.5,
                         help="distance budget as a fraction of the full lawnmower path (default 0.5)")
@@ -63,12 +65,13 @@ INT_COLUMNS = ("arena", "seed", "footholds", "objects", "replans", "false_positi
 def read_rows(path) -> list[dict]:
     """The rows of a sweep.csv, numbers parsed (ints for the counts, an empty field nan); a
     row with a field missing or unreadable, or a last line without its newline (cut by a crash),
-    is left out. ConfigError if the header is not :data:`COLUMNS`."""
+    is left out; ``adaptive`` reads as ``cmaes_value_weighted``. ConfigError if the header is not :data:`COLUMNS`."""
     import csv
     import io
     import math
 
     from tercap_drake.config import ConfigError
+    from tercap_drake.planning.planner import canonical_planner
     text = pathlib.Path(path).read_text()
     if not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
@@ -85,7 +88,7 @@ def read_rows(path) -> list[dict]:
     rows = []
     for r in reader:
         try:
-            rows.append({k: value(k, r[k]) for k in COLUMNS})
+            rows.append({k: canonical_planner(r[k]) if k == "planner" else value(k, r[k]) for k in COLUMNS})
         except (TypeError, ValueError):
             continue
     return rows
@@ -330,10 +333,13 @@ def run(args) -> int:
         report(rows, out, {**settings, "shards": [str(d) for d in args.summarise]})
         print(f"summary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
         return 0
-    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
-    bad = [p for p in planners if p not in ("cmaes", "adaptive", "lawnmower")]
-    if bad or not planners:
-        raise ConfigError(f"--planners: unknown {bad or planners} (choose from cmaes, adaptive, lawnmower)")
+    from tercap_drake.planning.planner import canonical_planner
+    given = [p.strip() for p in args.planners.split(",") if p.strip()]
+    bad = [p for p in given if canonical_planner(p) not in SWEEP_PLANNERS]
+    if bad or not given:
+        raise ConfigError(f"--planners: unknown {bad or given} (choose from {', '.join(SWEEP_PLANNERS)}; "
+                          "adaptive is cmaes_value_weighted)")
+    planners = list(dict.fromkeys(canonical_planner(p) for p in given))  # rows name the planner, not the alias
     overrides = {k: v for k, v in (("iterations", args.iterations), ("population", args.population)) if v}
     if args.first_scenario + args.scenarios - 1 > common.MAX_SEED:
         raise ConfigError(f"--first-scenario {args.first_scenario} + --scenarios {args.scenarios}: arena seeds "

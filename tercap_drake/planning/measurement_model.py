@@ -229,7 +229,8 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
     t0 = time.perf_counter()
     # Every run stops at budget_m walked; single-path planners get their path with 1 m to
     # spare (a path's walk is a little shorter than its length: the follower cuts corners).
-    slack = 0.0 if planner_kind in ("cmaes", "adaptive") else 1.0
+    from tercap_drake.planning.planner import LOCAL_PLANNERS, canonical_planner
+    slack = 0.0 if canonical_planner(planner_kind) in LOCAL_PLANNERS else 1.0
     cfg = dataclasses.replace(planner_cfg or PlannerConfig(), seed=int(seed), distance_budget=float(budget_m) + slack)
     gp_cfg = gp_cfg or GpMapConfig()
     truth = scn.ground_truth(sc)

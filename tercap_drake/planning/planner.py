@@ -18,7 +18,8 @@ the real follower ``gait.next_step`` and ``TripodGait.touchdown_targets``, perfe
 each fantasised as an observation (mock value k = 1.0; values do not enter the covariance) of
 its own leg's GP, and ``Tr_w`` is the weighted sum over the grid of the map's combined std^2
 after them, combined across legs exactly as :meth:`gp_map.StiffnessGpMap.layers` does (BCM or
-equal). Objective ``"cmaes"`` (thesis) weights every cell by 1; ``"adaptive"`` (tmplanner's
+equal). Objective ``"cmaes"`` (thesis) weights every cell by 1; ``"cmaes_value_weighted"``
+(first called ``"adaptive"``, still accepted; tmplanner's
 interest threshold; thesis 8.2) by how ambiguous the cell's call "stiffer than the majority
 terrain" still is, ``max(floor, 2 min(P, 1 - P))`` with ``P = Phi((threshold - mean) / std)``
 (or by P itself, ``adaptive_weight: stiff``; :func:`planner_objective.cell_weights`), so the
@@ -51,7 +52,10 @@ from tercap_drake.messages import StiffnessMap
 # The kinematic walk and the objective live in their own modules; re-exported here.
 from tercap_drake.planning.planner_objective import (  # noqa: F401
     ADAPTIVE_WEIGHTS,
+    PLANNER_ALIASES,
+    VALUE_WEIGHTED,
     LocalTrace,
+    canonical_planner,
     cell_weights,
     combine_var,
     map_layers_var,
@@ -65,13 +69,13 @@ from tercap_drake.planning.planner_walk import (  # noqa: F401
 )
 from tercap_drake.robot import daisy as d
 
-OBJECTIVES = ("cmaes", "adaptive")
+OBJECTIVES = ("cmaes", VALUE_WEIGHTED, *PLANNER_ALIASES)
 
 
 @dataclasses.dataclass
 class PlannerConfig:
     """CMA-ES planner (thesis 7.3 defaults: B 1.5 m, h 0.8 m, n 100, p 10)."""
-    objective: str = "cmaes"         # "cmaes" (eq. 12 trace) | "adaptive" (weighted trace)
+    objective: str = "cmaes"         # "cmaes" (eq. 12 trace) | "cmaes_value_weighted" (alias "adaptive": weighted trace)
     budget: float = field(1.5, max=1000.0)     # B: local path budget [m]
     horizon: float = field(0.8, max=1000.0)    # h: local end this far along P_g [m]
     iterations: int = field(100, max=100_000)  # n: CMA-ES iterations per replan
@@ -218,6 +222,24 @@ class LocalPlanner:
         w = self.cfg.penalty_weight
         return tr * budget_penalty(length, budget, w) * (1.0 + w * out / (budget * budget)), tr
 
+    def objective(self, smap: StiffnessMap, state: WalkState, end, budget: float, progress: float = 1.0) -> "LocalTrace":
+        """The replan's trace objective over the region the local path can reach."""
+        start = np.asarray(state.pose, float)
+        reach = 0.75 * budget + d.NOMINAL_STANCE_RADIUS + self.walker.config.max_step
+        box = (min(start[0], end[0]) - reach, max(start[0], end[0]) + reach,
+               min(start[1], end[1]) - reach, max(start[1], end[1]) + reach)
+        cfg = self.cfg
+        return LocalTrace(smap, self.gp, box, cell_weights(smap, cfg, progress), cfg.cell_tol, cfg.obs_tol)
+
+    def best_of(self, smap: StiffnessMap, state: WalkState, end, budget: float, X, progress: float = 1.0) -> LocalPlan:
+        """The best of the fixed candidates X (K, 2 nodes) by the CMA-ES fitness (one batch, no search)."""
+        from threadpoolctl import threadpool_limits
+        X = np.asarray(X, float)
+        with threadpool_limits(1):
+            f, tr = self.fitness(self.objective(smap, state, end, budget, progress), X, state, end, budget)
+        i = int(np.argmin(f))
+        return LocalPlan(self.nodes(X[i], state.pose, end, budget), float(f[i]), float(tr[i]), len(X), 0)
+
     def plan(self, smap: StiffnessMap, state: WalkState, end, budget: float | None = None,
              seed: int | None = None, history: list | None = None, progress: float = 1.0) -> LocalPlan:
         """Optimise the local path. ``history``, if given, receives one (iteration, candidate
@@ -228,11 +250,8 @@ class LocalPlanner:
         cfg = self.cfg
         B = cfg.budget if budget is None else budget
         start = np.asarray(state.pose, float)
-        reach = 0.75 * B + d.NOMINAL_STANCE_RADIUS + self.walker.config.max_step
-        box = (min(start[0], end[0]) - reach, max(start[0], end[0]) + reach,
-               min(start[1], end[1]) - reach, max(start[1], end[1]) + reach)
         with threadpool_limits(1):
-            obj = LocalTrace(smap, self.gp, box, cell_weights(smap, cfg, progress), cfg.cell_tol, cfg.obs_tol)
+            obj = self.objective(smap, state, end, B, progress)
 
             def evaluate(X):
                 return self.fitness(obj, np.asarray(X), state, end, B)
@@ -290,7 +309,7 @@ class CmaesPlanner:
         end = point_at(self.global_path, self.progress + adv)
         state = WalkState(tuple(float(v) for v in pose), self.swing_tripod)
         progress = walked / cfg.distance_budget if cfg.distance_budget > 0 else self.progress / self.total
-        self.last = self.local.plan(smap, state, end, B, seed=cfg.seed + self.replans, progress=progress)
+        self.last = self.local_plan(smap, state, end, B, progress)
         nodes = cut_at(self.last.nodes, left)
         self.progress += adv
         self.replans += 1
@@ -298,6 +317,61 @@ class CmaesPlanner:
         (_, end_state), = self.walker.walk_many([nodes], state, final=final)
         self.swing_tripod = end_state.swing_tripod
         return nodes, final
+
+
+    def local_plan(self, smap, state: WalkState, end, budget: float, progress: float) -> LocalPlan:
+        """This replan's local path: CMA-ES (seed ``cfg.seed + replans``)."""
+        return self.local.plan(smap, state, end, budget, seed=self.cfg.seed + self.replans, progress=progress)
+
+
+def greedy_candidates(nodes: int, offsets: int = 9) -> np.ndarray:
+    """The greedy planner's fixed local paths (K, 2 nodes), in the units of a CMA-ES candidate:
+    the straight path, and ``offsets`` lateral offsets in [-1, 1] (x B/2) applied either to all
+    intermediate nodes (a parallel detour) or along a half sine (a bulge), 2 (offsets - 1) + 1."""
+    a = np.linspace(-1.0, 1.0, offsets)
+    a = a[np.abs(a) > 1e-12]
+    f = np.sin(math.pi * (np.arange(nodes) + 1.0) / (nodes + 1))
+    out = [np.zeros(2 * nodes)]
+    for shape in (np.ones(nodes), f):
+        for v in a:
+            x = np.zeros((nodes, 2))
+            x[:, 1] = v * shape
+            out.append(x.ravel())
+    return np.array(out)
+
+
+class GreedyPlanner(CmaesPlanner):
+    """Baseline: P_g in pieces like :class:`CmaesPlanner`, each local path the best, by the
+    same objective (``cfg.objective``'s trace x penalties), of the fixed candidates of
+    :func:`greedy_candidates`: one step ahead, no search (17 evaluations instead of n p)."""
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self.candidates = greedy_candidates(self.cfg.nodes)
+
+    def local_plan(self, smap, state: WalkState, end, budget: float, progress: float) -> LocalPlan:
+        return self.local.best_of(smap, state, end, budget, self.candidates, progress)
+
+
+class RandomPlanner(CmaesPlanner):
+    """Baseline: P_g in pieces like :class:`CmaesPlanner`, each local path's intermediate nodes
+    drawn uniformly (a CMA-ES candidate in [-1, 1]^(2 nodes), nodes kept inside the arena's body
+    margin: reachable); a draw longer than the local budget B is shrunk towards the straight
+    path until it fits (bisection on the scale).
+    Replan k draws from ``numpy.random.default_rng((cfg.seed, k))``: the map plays no part."""
+
+    def local_plan(self, smap, state: WalkState, end, budget: float, progress: float) -> LocalPlan:
+        rng = np.random.default_rng((self.cfg.seed, self.replans))
+        x = rng.uniform(-1.0, 1.0, 2 * self.cfg.nodes)
+        length = lambda s: polyline_length(self.local.nodes(s * x, state.pose, end, budget))  # noqa: E731
+        lo, hi = 0.0, 1.0
+        if length(1.0) > budget:  # too long: the largest shrink of the draw towards the straight path that fits
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if length(mid) <= budget else (lo, mid)
+        else:
+            lo = 1.0
+        return LocalPlan(self.local.nodes(lo * x, state.pose, end, budget), math.nan, math.nan, 0, 0)
 
 
 class LawnmowerPlanner:
@@ -332,14 +406,21 @@ class WaypointPlanner:
         return (cut_at(nodes, budget - walked) if budget > 0 else nodes), True
 
 
-PLANNERS = ("cmaes", "adaptive", "lawnmower", "waypoints")
+#: planners that follow P_g in local paths (their last path is cut at the distance budget)
+LOCAL_PLANNERS = ("cmaes", VALUE_WEIGHTED, "greedy", "random")
+PLANNERS = (*LOCAL_PLANNERS, "lawnmower", "waypoints", *PLANNER_ALIASES)
 
 
 def make_planner(kind: str, cfg: PlannerConfig, arena_size, start_pose, gait: GaitConfig | None = None,
                  gp: GpMapConfig | None = None, waypoints=None):
-    """A planner core by name: cmaes | adaptive (CMA-ES with that objective) | lawnmower | waypoints."""
-    if kind in ("cmaes", "adaptive"):
+    """A planner core by name: cmaes | cmaes_value_weighted (alias adaptive; CMA-ES with that
+    objective) | greedy | random (the baselines, on the thesis objective) | lawnmower | waypoints."""
+    kind = canonical_planner(kind)
+    if kind in ("cmaes", VALUE_WEIGHTED):
         return CmaesPlanner(dataclasses.replace(cfg, objective=kind), arena_size, start_pose, gait, gp)
+    if kind in ("greedy", "random"):
+        cls = GreedyPlanner if kind == "greedy" else RandomPlanner
+        return cls(dataclasses.replace(cfg, objective="cmaes"), arena_size, start_pose, gait, gp)
     if kind == "lawnmower":
         return LawnmowerPlanner(cfg, arena_size, start_pose)
     if kind == "waypoints":

@@ -55,11 +55,22 @@ def _matern_scaled(a: np.ndarray, nu: float) -> np.ndarray:
 
 ADAPTIVE_WEIGHTS = ("level_set", "stiff")
 
+#: The value-weighted CMA-ES planner (objective): each cell's variance weighted by how undecided
+#: the map still is about it (:func:`cell_weights`). Its first name, ``adaptive``, stays an alias
+#: (the thesis' "Adaptive CMA-ES" is the covariance-trace planner, ``cmaes``).
+VALUE_WEIGHTED = "cmaes_value_weighted"
+PLANNER_ALIASES = {"adaptive": VALUE_WEIGHTED}
+
+
+def canonical_planner(kind: str) -> str:
+    """A planner or objective name with its alias resolved (``adaptive`` -> ``cmaes_value_weighted``)."""
+    return PLANNER_ALIASES.get(kind, kind)
+
 
 def cell_weights(smap: StiffnessMap, cfg, progress: float = 1.0) -> np.ndarray | None:
     """Per-cell weights of the objective (made once per replan): None (all 1) for "cmaes".
 
-    For "adaptive" (the project's adaptive variant; tmplanner's interest threshold, thesis 8.2's
+    For "cmaes_value_weighted" (alias "adaptive"; the project's variant; tmplanner's interest threshold, thesis 8.2's
     objective that knows what it looks for), with P = Phi((threshold - mean) / std) the chance
     that a cell's rho is below ``adaptive_threshold``, i.e. stiffer than the majority terrain:
 
@@ -74,7 +85,7 @@ def cell_weights(smap: StiffnessMap, cfg, progress: float = 1.0) -> np.ndarray |
     ``adaptive_explore`` > 0 ramps the weights in from 1 (the thesis' objective) over the first
     ``adaptive_explore`` of the distance budget (``progress``: the share walked): explore first,
     exploit later."""
-    if cfg.objective != "adaptive":
+    if canonical_planner(cfg.objective) != VALUE_WEIGHTED:
         return None
     std = np.maximum(np.asarray(smap.std, float), 1e-9)
     P = ndtr((cfg.adaptive_threshold - np.asarray(smap.mean, float)) / std)

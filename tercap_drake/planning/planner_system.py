@@ -53,7 +53,7 @@ from tercap_drake.planning.planner_worker import CoreSpec, Replanner
 @dataclasses.dataclass
 class PlannerSystemConfig:
     """Planner stage: which planner, its settings, and the system's timing."""
-    kind: str = "adaptive"         # cmaes | adaptive | lawnmower | waypoints (adaptive: the main job's)
+    kind: str = "adaptive"         # cmaes | cmaes_value_weighted (alias adaptive: the main job's) | greedy | random | lawnmower | waypoints
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     rate_hz: float = field(10.0, rule="positive", max=MAX_RATE_HZ)          # update rate (distance bookkeeping, consumption check)
     end_tolerance: float = field(0.25, rule="positive")    # [m] last node this close: plan the next path (> one step)

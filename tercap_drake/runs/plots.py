@@ -33,7 +33,8 @@ FIGURE_COLORS = {
     "plate": (0.30, 0.33, 0.40),
 }
 BURIED_EDGE = "crimson"
-PLANNER_WORDS = {"cmaes": "CMA-ES", "adaptive": "adaptive CMA-ES", "lawnmower": "lawnmower"}
+PLANNER_WORDS = {"cmaes": "CMA-ES", "adaptive": "value-weighted CMA-ES", "cmaes_value_weighted": "value-weighted CMA-ES",
+                 "greedy": "greedy", "random": "random", "lawnmower": "lawnmower"}
 
 
 def words(name) -> str:
