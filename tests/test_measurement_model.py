@@ -113,6 +113,11 @@ def test_tiny_sweep_end_to_end(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["planners"]) == {"cmaes", "cmaes_value_weighted", "lawnmower"} and summary["arenas"] == 2
     assert summary["planners"]["cmaes"]["runs"] == 2 and "cmaes_vs_lawnmower" in summary["paired"]
+    for e in summary["planners"].values():
+        assert {"rmse", "distance_to_full_recall_m"} <= set(e)
+    for v in summary["paired"].values():
+        assert set(v["p_value"]) == {"recall", "rmse", "distance_to_full_recall_m"}
+    assert len(summary["runs"]) == 2 * 3
     assert (tmp_path / "recall_vs_distance.png").stat().st_size > 10_000
 
 
@@ -132,6 +137,49 @@ def test_sweep_runs_the_baselines_and_names_the_alias_by_what_it_does(tmp_path):
             assert float(r["budget_m"]) - 1e-6 <= float(r["distance_m"]) <= float(r["budget_m"]) + 0.16
     assert main(["sweep", *tiny, "--planners", "cmaes_value_weighted", "--workers", "1", "--out", str(tmp_path / "b")]) == 0
     assert _sweep_rows(tmp_path / "b" / "sweep.csv") == [r for r in rows if r["planner"] == "cmaes_value_weighted"]
+
+
+def _rows(planner, arena, recalls, rmse):
+    """A run's rows at checkpoints 1, 2, 3 m (distance walked 0.05 m past each)."""
+    return [{"planner": planner, "arena": arena, "seed": 1, "budget_m": 3.0, "checkpoint_m": float(c),
+             "distance_m": c + 0.05, "recall": r, "rmse": rmse, "iou_stiff": 0.5, "false_positive_blobs": 0,
+             "footholds": 10 * c} for c, r in zip((1, 2, 3), recalls)]
+
+
+def test_summary_distance_to_full_recall_and_wilcoxon_p_values():
+    """Six arenas: A finds everything at the 1 m checkpoint on all but one (never there), B at 2
+    m on three and never on the others; A's RMSE is lower on each arena by 0.01 k. The per-run
+    distances, the per-planner quartiles (a never counts as longest), and each p-value equal
+    scipy.stats.wilcoxon on the paired differences; equal runs give p = 1."""
+    from scipy import stats
+    rows, rmse_d = [], []
+    for k in range(6):
+        a_full = k != 5
+        rows += _rows("A", k, [1.0, 1.0, 1.0] if a_full else [0.5, 0.5, 0.5], 0.2 - 0.01 * (k + 1))
+        rows += _rows("B", k, [0.5, 1.0, 1.0] if k < 3 else [0.0, 0.5, 0.5], 0.2)
+        rows += _rows("C", k, [0.5, 1.0, 1.0] if k < 3 else [0.0, 0.5, 0.5], 0.2)  # B's twin
+        rmse_d.append(-0.01 * (k + 1))
+    s = sweep.summarise(rows)
+    runs = {(r["planner"], r["arena"]): r["distance_to_full_recall_m"] for r in s["runs"]}
+    assert runs[("A", 0)] == pytest.approx(1.05) and runs[("A", 5)] is None
+    assert runs[("B", 2)] == pytest.approx(2.05) and runs[("B", 3)] is None and len(runs) == 18
+    fa, fb = s["planners"]["A"]["distance_to_full_recall_m"], s["planners"]["B"]["distance_to_full_recall_m"]
+    assert fa["reached"] == 5 and fa["median"] == pytest.approx(1.05) and fa["q75"] == pytest.approx(1.05)
+    assert fa["mean_of_reached"] == pytest.approx(1.05)
+    assert fb["reached"] == 3 and fb["q25"] == pytest.approx(2.05) and fb["median"] is None and fb["q75"] is None
+    assert s["planners"]["A"]["rmse"]["mean"] == pytest.approx(0.2 - 0.035)
+    ab = s["paired"]["A_vs_B"]
+    recall_d = [0.0, 0.0, 0.0, 0.5, 0.5, 0.0]  # at the budget (zeros dropped by the test)
+    assert ab["recall"]["p_value"] == pytest.approx(stats.wilcoxon(recall_d).pvalue)
+    assert ab["p_value"]["rmse"] == pytest.approx(stats.wilcoxon(rmse_d).pvalue) and ab["rmse"]["p_value"] < 0.05
+    assert ab["rmse"]["median_difference"] == pytest.approx(-0.035)
+    dist = ab["distance_to_full_recall_m"]
+    assert dist["pairs"] == 3 and dist["median_difference"] == pytest.approx(-1.0)
+    assert dist["first_only_reached"] == 2 and dist["second_only_reached"] == 0
+    assert dist["p_value"] == pytest.approx(stats.wilcoxon([-1.0, -1.0, -1.0]).pvalue)
+    bc = s["paired"]["B_vs_C"]  # every difference 0: nothing to tell apart
+    assert bc["p_value"] == {"recall": 1.0, "rmse": 1.0, "distance_to_full_recall_m": 1.0}
+    assert sweep.wilcoxon_p([]) is None
 
 
 def _sweep_rows(path):

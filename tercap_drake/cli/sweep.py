@@ -163,36 +163,106 @@ def results(jobs: list, backend: str = "loky", workers: int = 2, scheduler: str 
             joblib.delayed(_job)(j) for j in jobs)
 
 
+def distance_to_full_recall(run_rows: list[dict]) -> float | None:
+    """The distance walked [m] at a run's first checkpoint with recall 1 (every buried object
+    found), None if it never gets there."""
+    for r in sorted(run_rows, key=lambda r: float(r["checkpoint_m"])):
+        if float(r["recall"]) >= 1.0 - 1e-9:
+            return float(r["distance_m"])
+    return None
+
+
+def wilcoxon_p(d) -> float | None:
+    """Two-sided Wilcoxon signed-rank p-value of paired differences ``d`` (scipy.stats.wilcoxon,
+    zero differences dropped): 1.0 when every difference is 0 (nothing to tell apart), None with
+    no pairs."""
+    import warnings
+
+    import numpy as np
+    from scipy import stats
+    d = np.asarray(d, float)
+    if len(d) == 0:
+        return None
+    if not np.any(d != 0):
+        return 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # few pairs, ties: scipy says so, the p-value stands
+        return float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
+
+
+def _stats(v) -> dict:
+    import numpy as np
+    v = np.asarray(v, float)
+    with np.errstate(invalid="ignore"):  # inf (a never) - inf: nan, read as null
+        return {"median": float(np.median(v)), "q25": float(np.percentile(v, 25)),
+                "q75": float(np.percentile(v, 75)), "mean": float(np.mean(v))}
+
+
 def summarise(rows: list[dict]) -> dict:
     """Median and quartiles of the scores at the budget (last checkpoint) per planner, and
-    paired comparisons on the same arena and seed."""
+    paired comparisons on the same arena and seed.
+
+    Per run (``runs``): recall and rmse at the budget and ``distance_to_full_recall_m``. Per
+    planner also ``distance_to_full_recall_m``: ``reached`` (runs that found every object),
+    quartiles over all runs with "never" counted as longer than any distance (null where the
+    quantile falls on a never), and the mean over the runs that reached it. Per pair of planners
+    (``paired``, "A_vs_B"): the counts, and for recall, rmse and distance to full recall the
+    median difference A - B and ``p_value``, the Wilcoxon signed-rank test on the paired
+    differences (distance: the pairs where both reached full recall)."""
+    import math
+
     import numpy as np
-    last: dict = {}
+    last, runs_rows = {}, {}
     for r in rows:
         key = (r["planner"], r["arena"], r["seed"])
+        runs_rows.setdefault(key, []).append(r)
         if key not in last or float(r["checkpoint_m"]) > float(last[key]["checkpoint_m"]):
             last[key] = r
+    full = {k: distance_to_full_recall(v) for k, v in runs_rows.items()}
     planners = sorted({k[0] for k in last})
     out = {"planners": {}, "arenas": len({k[1] for k in last}), "seeds": len({k[2] for k in last})}
     for p in planners:
-        runs = [v for k, v in last.items() if k[0] == p]
+        keys = [k for k in last if k[0] == p]
+        runs = [last[k] for k in keys]
         entry = {"runs": len(runs)}
         for m in ("recall", "rmse", "iou_stiff", "false_positive_blobs", "distance_m", "footholds"):
-            v = np.array([float(r[m]) for r in runs])
-            entry[m] = {"median": float(np.median(v)), "q25": float(np.percentile(v, 25)),
-                        "q75": float(np.percentile(v, 75)), "mean": float(np.mean(v))}
+            entry[m] = _stats([float(r[m]) for r in runs])
+        reached = [full[k] for k in keys if full[k] is not None]
+        q = _stats([math.inf if full[k] is None else full[k] for k in keys])
+        entry["distance_to_full_recall_m"] = {
+            "reached": len(reached), **{k: (v if math.isfinite(v) else None) for k, v in q.items() if k != "mean"},
+            "mean_of_reached": float(np.mean(reached)) if reached else None}
         out["planners"][p] = entry
+    out["runs"] = [{"arena": k[1], "planner": k[0], "seed": k[2], "recall": float(last[k]["recall"]),
+                    "rmse": float(last[k]["rmse"]), "distance_to_full_recall_m": full[k]}
+                   for k in sorted(last, key=lambda k: (k[1], k[0], k[2]))]
     for a in planners:
         for b in planners:
             if a >= b:
                 continue
-            pairs = [(last[(a, ar, s)], last[(b, ar, s)]) for (p, ar, s) in last if p == a and (b, ar, s) in last]
-            if pairs:
-                out.setdefault("paired", {})[f"{a}_vs_{b}"] = {
-                    "pairs": len(pairs),
-                    "recall_wins": sum(float(x["recall"]) > float(y["recall"]) for x, y in pairs),
-                    "recall_ties": sum(float(x["recall"]) == float(y["recall"]) for x, y in pairs),
-                    "rmse_wins": sum(float(x["rmse"]) < float(y["rmse"]) for x, y in pairs)}
+            keys = [(ar, s) for (p, ar, s) in last if p == a and (b, ar, s) in last]
+            if not keys:
+                continue
+            pairs = [(last[(a, *k)], last[(b, *k)]) for k in keys]
+            entry = {"pairs": len(pairs),
+                     "recall_wins": sum(float(x["recall"]) > float(y["recall"]) for x, y in pairs),
+                     "recall_ties": sum(float(x["recall"]) == float(y["recall"]) for x, y in pairs),
+                     "rmse_wins": sum(float(x["rmse"]) < float(y["rmse"]) for x, y in pairs)}
+            p_value = {}
+            for m in ("recall", "rmse"):
+                d = [float(x[m]) - float(y[m]) for x, y in pairs]
+                p_value[m] = wilcoxon_p(d)
+                entry[m] = {"median_difference": float(np.median(d)), "p_value": p_value[m]}
+            fa, fb = [full[(a, *k)] for k in keys], [full[(b, *k)] for k in keys]
+            d = [x - y for x, y in zip(fa, fb) if x is not None and y is not None]
+            p_value["distance_to_full_recall_m"] = wilcoxon_p(d)
+            entry["distance_to_full_recall_m"] = {
+                "pairs": len(d), "median_difference": float(np.median(d)) if d else None,
+                "p_value": p_value["distance_to_full_recall_m"],
+                "first_only_reached": sum(x is not None and y is None for x, y in zip(fa, fb)),
+                "second_only_reached": sum(x is None and y is not None for x, y in zip(fa, fb))}
+            entry["p_value"] = p_value
+            out.setdefault("paired", {})[f"{a}_vs_{b}"] = entry
     return out
 
 
@@ -314,11 +384,14 @@ def report(rows: list[dict], out: pathlib.Path, extra: dict) -> dict:
     for p, e in summary["planners"].items():
         print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
               f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
-              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})")
+              f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})  full recall in "
+              f"{e['distance_to_full_recall_m']['reached']} runs")
     for k, v in summary.get("paired", {}).items():
         lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
-        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost}, "
-              f"lower rmse {v['rmse_wins']} of {v['pairs']}")
+        pv = {m: ("-" if x is None else f"{x:.3g}") for m, x in v["p_value"].items()}
+        print(f"  {k:24s} recall won / tied / lost {v['recall_wins']} / {v['recall_ties']} / {lost} "
+              f"(p {pv['recall']}), lower rmse {v['rmse_wins']} of {v['pairs']} (p {pv['rmse']}), "
+              f"distance to full recall p {pv['distance_to_full_recall_m']}")
     return summary
 
 
