@@ -180,6 +180,9 @@ def test_summary_distance_to_full_recall_and_wilcoxon_p_values():
     bc = s["paired"]["B_vs_C"]  # every difference 0: nothing to tell apart
     assert bc["p_value"] == {"recall": 1.0, "rmse": 1.0, "distance_to_full_recall_m": 1.0}
     assert sweep.wilcoxon_p([]) is None
+    assert sweep.full_recall_share(rows, "B") == ([2.05, 2.05, 2.05], [1 / 6, 2 / 6, 3 / 6])
+    d, share = sweep.full_recall_share(rows, "A")
+    assert d == pytest.approx([1.05] * 5) and share[-1] == pytest.approx(5 / 6)
 
 
 def _sweep_rows(path):

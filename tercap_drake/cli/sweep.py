@@ -266,14 +266,27 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
+def full_recall_share(rows: list[dict], planner: str) -> tuple[list[float], list[float]]:
+    """The share of a planner's runs that have found every object, against the distance walked:
+    (distances, shares) at each run's distance to full recall (runs that never get there keep
+    the share below 1)."""
+    runs: dict = {}
+    for r in rows:
+        if r["planner"] == planner:
+            runs.setdefault((r["arena"], r["seed"]), []).append(r)
+    reached = sorted(d for d in (distance_to_full_recall(v) for v in runs.values()) if d is not None)
+    return reached, [(k + 1) / len(runs) for k in range(len(reached))]
+
+
 def plot(rows: list[dict], path: pathlib.Path) -> None:
     """Median and IQR band of recall and RMSE against the distance walked, per planner, and the
-    mean as a dashed line (recall is quantised per arena: medians of similar planners tie)."""
+    mean as a dashed line (recall is quantised per arena: medians of similar planners tie); and
+    the share of runs at full recall against the distance walked."""
     import numpy as np
 
     from tercap_drake.runs.plots import new_figure, planner_words, save
-    fig = new_figure((11, 4.6))
-    axes = fig.subplots(1, 2)
+    fig = new_figure((15, 4.6))
+    axes = fig.subplots(1, 3)
     for p in sorted({r["planner"] for r in rows}):
         sel = [r for r in rows if r["planner"] == p]
         marks = sorted({round(float(r["checkpoint_m"]) / float(r["budget_m"]), 6) for r in sel})
@@ -291,8 +304,14 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
             line, = ax.plot(dist, med, marker="o", ms=3, label=f"{name} median")
             ax.plot(dist, mean, ls="--", lw=1, color=line.get_color(), label=f"{name} mean")
             ax.fill_between(dist, lo, hi, color=line.get_color(), alpha=0.2)
+        d, share = full_recall_share(rows, p)
+        budget = max(float(r["budget_m"]) for r in sel)
+        axes[2].step([0.0, *d, budget], [0.0, *share, share[-1] if share else 0.0], where="post",
+                     color=line.get_color())
     axes[0].set_ylabel("recall of buried objects [-]")
     axes[1].set_ylabel("map RMSE against the ground truth [\u03c1]")
+    axes[2].set_ylabel("share of runs with every object found [-]")
+    axes[2].set_ylim(-0.02, 1.02)
     for ax in axes:
         ax.set_xlabel("distance walked [m]")
         ax.grid(alpha=0.3)
