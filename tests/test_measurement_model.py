@@ -242,6 +242,9 @@ def test_sweep_resume_runs_only_what_is_missing_and_duplicates_nothing(tmp_path,
     shutil.copy(tmp_path / "full" / "sweep.csv", tmp_path / "full" / "keep.csv")
     assert main(["sweep", *TINY, "--budget-frac", "0.07", "--resume", "--out", str(tmp_path / "full")]) == 2
     assert "not --budget-frac 0.07 of its lawnmower" in capsys.readouterr().err
+    assert main(["sweep", *TINY, "--checkpoints", "3", "--resume", "--out", str(tmp_path / "full")]) == 2
+    assert "not one of --checkpoints 3: another study's file" in capsys.readouterr().err
+    assert (tmp_path / "full" / "sweep.csv").read_text() == (tmp_path / "full" / "keep.csv").read_text()
     assert (tmp_path / "full" / "sweep.csv").read_text() == (tmp_path / "full" / "keep.csv").read_text()
 
 

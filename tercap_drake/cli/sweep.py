@@ -326,8 +326,9 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
 def _resume(path: pathlib.Path, args) -> list[dict]:
     """The complete runs' rows of an earlier sweep.csv; the file is rewritten with only them
     when it holds anything else (a run cut by a crash, a half-written line), so the rows appended
-    after them are never duplicates. A complete run whose budget is not ``--budget-frac`` of its
-    arena's lawnmower is a usage error (another study's file)."""
+    after them are never duplicates. A row whose budget is not ``--budget-frac`` of its arena's
+    lawnmower, or whose checkpoint is not one of ``--checkpoints``, is a usage error (another
+    study's file, left as it is)."""
     import math
 
     from tercap_drake.config import ConfigError
@@ -337,13 +338,19 @@ def _resume(path: pathlib.Path, args) -> list[dict]:
     if not path.exists():
         return []
     rows = read_rows(path)
+    want: dict = {}
+    for r in rows:  # every row, also of cut runs: a file of another study is never trimmed
+        a = r["arena"]
+        if a not in want:
+            want[a] = args.budget_frac * full_lawnmower_length(random_scenario(a))
+        if not math.isclose(r["budget_m"], want[a], rel_tol=1e-9):
+            raise ConfigError(f"--resume: {path} has arena {a} with budget {r['budget_m']:.3f} m, not --budget-frac "
+                              f"{args.budget_frac} of its lawnmower ({want[a]:.3f} m): another study's file")
+        k = r["checkpoint_m"] / want[a] * args.checkpoints
+        if not math.isclose(k, round(k), abs_tol=1e-6) or not 1 <= round(k) <= args.checkpoints:
+            raise ConfigError(f"--resume: {path} has a checkpoint at {r['checkpoint_m']:.3f} m of {want[a]:.3f} m, "
+                              f"not one of --checkpoints {args.checkpoints}: another study's file")
     runs = complete_runs(rows, args.checkpoints)
-    budgets = {a: rs[0]["budget_m"] for (a, _, _), rs in runs.items()}
-    for a, b in sorted(budgets.items()):
-        want = args.budget_frac * full_lawnmower_length(random_scenario(a))
-        if not math.isclose(b, want, rel_tol=1e-9):
-            raise ConfigError(f"--resume: {path} has arena {a} with budget {b:.3f} m, not --budget-frac "
-                              f"{args.budget_frac} of its lawnmower ({want:.3f} m): another study's file")
     kept = [r for k in sorted(runs, key=str) for r in runs[k]]
     with open(path, newline="") as fh:
         lines = sum(1 for _ in fh) - 1
