@@ -56,19 +56,19 @@ def test_a_second_signal_during_the_final_writes_does_not_cut_them_short(tmp_pat
     at the 10th sample, the second while map.npz is being written."""
     from test_properties import tiny_log_lines
 
-    import tercap_drake.runs.walking as walking
+    import tercap_drake.runs.trajectory as trajectory
     from tercap_drake.cli.replay import config_from_log
     from tercap_drake.hardware_interface.run_log import read_run_log
     from tercap_drake.runs.replay import run_replay
     path = tmp_path / "run.jsonl"
     path.write_text("\n".join(tiny_log_lines(tmp_path, n=1000)) + "\n")
     log = read_run_log(path)
-    write_maps = walking.write_map_outputs
+    write_maps = trajectory.write_map_outputs
 
     def second_signal_inside(*a, **k):
         os.kill(os.getpid(), signal.SIGINT)
         return write_maps(*a, **k)
-    monkeypatch.setattr(walking, "write_map_outputs", second_signal_inside)
+    monkeypatch.setattr(trajectory, "write_map_outputs", second_signal_inside)
     calls = []
 
     def first_signal(run):
