@@ -103,7 +103,7 @@ axes[2].set_xlabel("displacement [mm]")
 axes[2].set_ylabel("GRF [N]")
 axes[2].grid(alpha=0.3)
 axes[2].legend(fontsize=8)
-fig.suptitle(f"Stiffness regression of one mattress footfall (leg {seq.leg}; the thesis' Fig 22 found 1833 N/m on foam)")
+fig.suptitle(f"Stiffness regression of one mattress footfall, leg {seq.leg} (the method of the thesis' Fig 22)")
 nb.show(fig, "03_regression")
 
 # %% [markdown]

@@ -86,7 +86,8 @@ gen20 = min(history, key=lambda h: abs(h[0] - 20))
 for ax, (title, paths_) in zip(axes, ((f"candidates at iteration {gen20[0]}", gen20[1]),
                                      (f"chosen after iteration {history[-1][0]}", [plan.nodes]))):
     im = ax.imshow(np.asarray(smap.std), origin="lower", extent=ext, cmap="viridis", vmin=0, vmax=1)
-    ax.scatter([o.x for o in part], [o.y for o in part], s=5, c="w", alpha=0.5, label="footfalls in the map")
+    ax.scatter([o.x for o in part], [o.y for o in part], s=9, c="w", edgecolors="k", linewidths=0.4,
+               label="footfalls in the map")  # (a dark rim: visible on the legend's white too)
     for nodes in paths_:
         ax.plot(nodes[:, 0], nodes[:, 1], "-o", color="magenta", ms=3, lw=1.2, alpha=0.8)
     ax.plot(*start.pose[:2], "ws", ms=8, mec="k", label="local start")
