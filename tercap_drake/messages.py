@@ -29,14 +29,19 @@ def frozen_array(x, dtype=float) -> np.ndarray:
     return a
 
 
-class Message:
-    """Mixin: immutable, so Drake's deepcopy-on-clone returns the same object."""
+class Shared:
+    """Mixin: copy and deepcopy return the object itself. For a mutable holder that one
+    simulation owns (a GP map, a planner core): the copies Drake makes of abstract state share it."""
 
     def __deepcopy__(self, memo):
         return self
 
     def __copy__(self):
         return self
+
+
+class Message(Shared):
+    """Mixin: immutable, so Drake's deepcopy-on-clone returns the same object."""
 
 
 def newer_than(outbox: Sequence, last_id: int) -> list:

@@ -33,7 +33,13 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import LeafSystem
 
 from tercap_drake.mapping.gp_map import GpMapConfig, StiffnessGpMap
-from tercap_drake.messages import Message, StiffnessMap, frozen_array, newer_than
+from tercap_drake.messages import (
+    Message,
+    Shared,
+    StiffnessMap,
+    frozen_array,
+    newer_than,
+)
 
 
 def prior_map(config: GpMapConfig, grid) -> StiffnessMap:
@@ -48,18 +54,12 @@ def prior_map(config: GpMapConfig, grid) -> StiffnessMap:
                         leg_std=frozen_array(np.full((legs,) + shape, std)), n_obs=0)
 
 
-class _GpHolder:
+class _GpHolder(Shared):
     """The mutable GP map of one simulation; every copy Drake makes is this same object."""
 
     def __init__(self, gp_map: StiffnessGpMap):
         self.map = gp_map
         self.last_id = 0
-
-    def __deepcopy__(self, memo):
-        return self
-
-    def __copy__(self):
-        return self
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,7 +103,7 @@ class GpStiffnessMapper(LeafSystem):
             if not new:
                 return
             gp, self._prebuilt = self._prebuilt, None  # (a second context builds its own)
-            holder = _GpHolder(gp if gp is not None and gp.n_obs == 0 else StiffnessGpMap(self.config, self.grid))
+            holder = _GpHolder(gp if gp is not None else StiffnessGpMap(self.config, self.grid))
         for m in new:
             holder.map.push_measurement(m)
         if new:

@@ -45,7 +45,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.locomotion.gait import GaitConfig, planar_pose
 from tercap_drake.mapping.gp_map import GpMapConfig
-from tercap_drake.messages import Message, Path, StiffnessMap
+from tercap_drake.messages import Message, Path, Shared, StiffnessMap
 from tercap_drake.planning.planner import PLANNERS, PlannerConfig
 from tercap_drake.planning.planner_worker import CoreSpec, Replanner
 
@@ -65,7 +65,7 @@ class PlannerSystemConfig:
     worker: str = "process"
 
 
-class _CoreHolder:
+class _CoreHolder(Shared):
     """The planner core of one simulation and its pending request; every copy Drake makes is
     this same object."""
 
@@ -77,12 +77,6 @@ class _CoreHolder:
     @property
     def core(self):
         return self.replanner.core
-
-    def __deepcopy__(self, memo):
-        return self
-
-    def __copy__(self):
-        return self
 
 
 @dataclasses.dataclass(frozen=True)

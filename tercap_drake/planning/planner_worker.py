@@ -26,6 +26,8 @@ import multiprocessing
 import time
 import weakref
 
+from tercap_drake.messages import Shared
+
 WORKERS = ("inline", "thread", "process")
 
 _CORE = None  # the core of a worker process
@@ -96,7 +98,7 @@ def _light(smap):
     return dataclasses.replace(smap, model=model.planner_view())
 
 
-class Replanner:
+class Replanner(Shared):  # one replanner per simulation, shared by Drake's state copies
     """One planner core behind ``submit(map, start, walked) -> Future`` (module docstring)."""
 
     def __init__(self, spec: CoreSpec, worker: str = "inline"):
@@ -133,8 +135,3 @@ class Replanner:
         if self._pool is not None:
             self._finalizer()
 
-    def __deepcopy__(self, memo):  # one replanner per simulation, shared by Drake's state copies
-        return self
-
-    def __copy__(self):
-        return self
