@@ -428,6 +428,10 @@ class HebiHardwareSystem(LeafSystem):
     def config(self) -> HebiConfig:
         return self._config
 
+    def faulted(self, context) -> bool:
+        """Whether this context's loop has faulted (cheap: the runs check it at every sample)."""
+        return bool(context.get_discrete_state(self._xd["fault"]).GetAtIndex(0))
+
     def status(self, context) -> dict:
         """Counters of a context: ticks, commands sent (accepted by hebi-py), fresh samples, the
         loop's command gaps on the wall clock, and the first fault's kind and detail."""
@@ -435,6 +439,6 @@ class HebiHardwareSystem(LeafSystem):
         first = self.fault_events[0] if self.fault_events else None
         return {"ticks": int(internal[2]), "commands_sent": int(internal[3]),
                 "fresh_samples": int(internal[4]), "t_last_good": float(internal[0]),
-                "faulted": bool(context.get_discrete_state(self._xd["fault"]).GetAtIndex(0)),
+                "faulted": self.faulted(context),
                 "fault_reason": f"{first.kind}: {first.detail}" if first else None,
                 **self.loop.summary()}

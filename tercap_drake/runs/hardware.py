@@ -23,7 +23,8 @@ def run_hardware(group, scenario, config, *, path=None, planner: bool = False, d
 
     def faulted(run) -> bool:
         robot = run.pipe.robot
-        return robot.status(robot.GetMyContextFromRoot(run.simulator.get_context()))["faulted"]
+        # (not status(): that also summarises every command gap so far, at every sample)
+        return robot.faulted(robot.GetMyContextFromRoot(run.simulator.get_context()))
 
     def add_tracker(pipe):  # software in the loop: the stand-in's pose is the tracker's
         if sil is not None and pipe.lcm is not None:
