@@ -15,6 +15,7 @@ between two consumer ticks.
 from __future__ import annotations
 
 import dataclasses
+import math
 import enum
 from typing import Iterable, Sequence
 
@@ -136,6 +137,12 @@ class FootholdMeasurement(Message):
     accepted: bool
     reject_reason: str = ""
     fit: str = ""   # "linear" (5.4.3), "stiff" (poor fit, K >= 3 t_k), "rigid" (Check 3), "buried_rigid"; "" if rejected
+    # What the checks read (nan when not reached): the ramp's sinkage max(dz) - min(dz) [m], its
+    # loaded part's (loaded_extension) [m], the peak GRF [N] and the leg's scale t_k used [N/m].
+    extension: float = math.nan
+    loaded_extension: float = math.nan
+    peak_force: float = math.nan
+    t_k: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)

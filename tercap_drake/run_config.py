@@ -141,6 +141,10 @@ class RunConfig:
         if canonical_planner(self.planner.kind) in LOCAL_PLANNERS and m.nu not in MATERN_NUS:
             raise ConfigError(f"mapping.nu: the CMA-ES planner's objective supports Matern nu "
                               f"{', '.join(map(str, MATERN_NUS))}, got {m.nu!r}")
+        from tercap_drake.perception.stiffness import SCALES
+        if self.perception.extractor.scale not in SCALES:
+            raise ConfigError(f"perception.extractor.scale: expected {' or '.join(SCALES)}, "
+                              f"got {self.perception.extractor.scale!r}")
         if len(self.perception.extractor.t_k) != NUM_LEGS:
             raise ConfigError(f"perception.extractor.t_k: expected {NUM_LEGS} values (one per leg), "
                               f"got {len(self.perception.extractor.t_k)}")

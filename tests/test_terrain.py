@@ -41,7 +41,36 @@ def test_buried_plate_stops_the_foot_at_its_depth(depth):
     free = foot_sinkage("mattress", 2 * TRIPOD_LOAD_N)
     plate = foot_sinkage("mattress", 2 * TRIPOD_LOAD_N, buried_depth=depth)
     assert free.sinkage_m > depth + 0.01
-    assert depth <= plate.sinkage_m < depth + 0.002
+    assert plate.sinkage_m < depth + 0.002
+    # Without the cover the plate changes nothing until the foot reaches it.
+    bare = foot_sinkage("mattress", 2 * TRIPOD_LOAD_N, buried_depth=depth, buried_cover=False)
+    assert depth <= bare.sinkage_m < depth + 0.002
+
+
+def _slope(**kw):
+    """Perceived stiffness on the rig between a light load and the tripod load [N/m]."""
+    lo, hi = foot_sinkage("mattress", 20.0, **kw), foot_sinkage("mattress", TRIPOD_LOAD_N, **kw)
+    return (TRIPOD_LOAD_N - 20.0) / (hi.sinkage_m - lo.sinkage_m)
+
+
+def test_the_soft_layer_over_a_plate_is_as_stiff_as_its_thickness():
+    # The layer left over a plate 3 cm deep is a 3 cm layer: far stiffer than the 0.2 m one (a
+    # sphere on an elastic foundation: K ~ sqrt(E / h), so about sqrt(0.1 / 0.015) ~ 2.6 x), felt
+    # before the foot reaches the plate; a deeper plate is felt less; and the same plate under a
+    # thinner layer of the same material gives the same reading (the layer above it is the same).
+    free, d3, d5 = _slope(), _slope(buried_depth=0.03), _slope(buried_depth=0.05)
+    assert d3 > 2.0 * free and free < d5 < d3
+    assert foot_sinkage("mattress", TRIPOD_LOAD_N, buried_depth=0.03).sinkage_m < 0.025
+    assert _slope(buried_depth=0.03, layer_thickness=0.1) == pytest.approx(d3, rel=0.05)
+    # Without the cover a plate deeper than the foot sinks is not felt at all (the old model).
+    assert _slope(buried_depth=0.05, buried_cover=False) == pytest.approx(free, rel=0.02)
+
+
+def test_a_thinner_layer_is_stiffer():
+    # Drake's compliant box: pressure gradient E / (t / 2). Half the layer, about sqrt(2) x the
+    # perceived stiffness of a sphere foot (what the online stiffness scale follows).
+    ratio = _slope(layer_thickness=0.1) / _slope()
+    assert 1.2 < ratio < 1.7
 
 
 # A patch elsewhere cuts the mattress into tiles along y = 0.9; the foot stands on that line.

@@ -14,7 +14,8 @@ def add_arguments(parser) -> None:
                              "local paths), random (random local paths) or lawnmower (the thesis' "
                              "predetermined path); default: the config's planner.kind (adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
-                        help="distance to walk [m] (default: the config's planner.planner.distance_budget, 12 m)")
+                        help="distance to walk [m] (default: planner.budget_fraction, 0.5, of the arena's full "
+                             "lawnmower path: 15.3 m on the built-in 4.6 m arenas)")
     parser.add_argument("--seed", type=common.seed_int, default=None,
                         help="planner seed (positive integer; default: the config's planner.planner.seed, 1)")
     parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")
@@ -35,8 +36,8 @@ def run(args) -> int:
         ("planner.kind", args.planner, "--planner"), ("planner.planner.distance_budget", args.budget_m, "--budget-m"),
         ("planner.planner.seed", args.seed, "--seed")) if value is not None]
     scenario, config, out = common.setup(args, flags)
-    if not config.planner.planner.distance_budget:
-        raise ConfigError("planner.planner.distance_budget: an exploration needs a distance budget (> 0)")
+    from tercap_drake.runs.exploration import with_budget
+    config = with_budget(config, scenario)
     if args.measurement_model:
         return _run_measurement_model(args, scenario, config, out)
     from tercap_drake.runs.exploration import explore_duration, walked_m

@@ -30,7 +30,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--planner", choices=PLANNERS, default=None,
                         help="with --path explore: the planner (default: the config's planner.kind, adaptive)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
-                        help="with --path explore: distance to walk [m] (default: planner.planner.distance_budget, 12 m)")
+                        help="with --path explore: distance to walk [m] (default: planner.budget_fraction of the arena's "
+                             "full lawnmower, as tercap explore)")
     parser.add_argument("--seed", type=common.seed_int, default=None,
                         help="with --path explore: planner seed (default: planner.planner.seed, 1)")
     common.add_scenario_arg(parser, "mattress")
@@ -68,6 +69,9 @@ def run(args) -> int:
         ("planner.kind", args.planner, "--planner"), ("planner.planner.distance_budget", args.budget_m, "--budget-m"),
         ("planner.planner.seed", args.seed, "--seed")) if value is not None]
     scenario, config, out = common.setup(args, flags)
+    if explore:
+        from tercap_drake.runs.exploration import with_budget
+        config = with_budget(config, scenario)
     hw = config.hardware
     if args.dry_run:
         report = dry_run(hw)

@@ -89,6 +89,8 @@ def installed_scale_file() -> pathlib.Path:
         os.environ.get("XDG_DATA_HOME") or pathlib.Path.home() / ".local" / "share") / "tercap"
     return pathlib.Path(base) / "stiffness_scale.yaml"
 
+SCALES = ("online", "calibrated")
+
 REJECT_REASONS = {
     "incomplete": "Check 1: no (or too few) LND or WAS samples (a missed EFSM transition)",
     "excessive_duration": "Check 2: the sequence lasted longer than max_duration_factor x the gait's half cycle + its longest wait",
@@ -113,6 +115,16 @@ class StiffnessExtractorConfig:
     anything else is a path that must exist."""
     t_k: list[float] = field(factory=lambda: list(THESIS_T_K), rule="positive")
     scale_file: str = "auto"
+    # "online": t_k follows the soft ground walked on, the scale file (or t_k) as its prior
+    # (TerrainReference); "calibrated": the file's t_k throughout (the thesis).
+    scale: str = "online"
+    scale_window: int = field(60, rule="at least 1", max=100_000)   # soft readings the online scale looks back on
+    scale_prior_weight: int = field(1, rule="non-negative", max=100_000)  # the prior counts as this many readings
+    # Rigid and buried checks relative to this terrain's soft readings (TerrainReference): the
+    # millimetre thresholds below shrink to these fractions of the median soft ramp's when that
+    # is smaller (a stiffer soft layer sinks less), and never grow.
+    rigid_relative: float = field(0.3, rule="non-negative", unlimited=True)
+    buried_relative: float = field(0.25, rule="non-negative", unlimited=True)
     rate_hz: float = field(50.0, rule="positive", max=MAX_RATE_HZ)
     min_lnd_samples: int = field(1, rule="at least 1")
     min_was_samples: int = field(1, rule="at least 1")
@@ -251,13 +263,54 @@ def fit_stiffness(dz, fz):
 
 
 def _measurement(seq, id, *, K=math.nan, rse=math.nan, mse=math.nan, rho=math.nan, rigid=False,
-                 reason="", fit=None):
+                 reason="", fit=None, **read):
     t0 = float(seq.t[0]) if len(seq.t) else math.nan
     return FootholdMeasurement(id=int(id), time=t0, leg=int(seq.leg), sequence=int(seq.sequence),
                                x=float(seq.R[0]), y=float(seq.R[1]), K=float(K), rse=float(rse),
                                mse=float(mse), rho=float(rho), rigid=bool(rigid),
                                accepted=reason == "", reject_reason=reason,
-                               fit=fit if fit is not None else ("linear" if reason == "" else ""))
+                               fit=fit if fit is not None else ("linear" if reason == "" else ""),
+                               **{k: float(v) for k, v in read.items()})
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainReference(Message):
+    """What this terrain's soft footfalls have looked like so far: the online stiffness scale
+    and the relative rigid checks read it (beyond the thesis, which calibrates once on a
+    reference mattress, 5.4.4; a robot in the field walks on ground it was not calibrated on).
+
+    Per soft reading (accepted, fitted linearly: not rigid, not a stiff fit), the ratio of its K
+    to the leg's prior t_k, the ramp's sinkage and its loaded part's; the last ``window`` of each.
+    One terrain factor for all legs (the median ratio) keeps the legs' calibrated differences
+    (their kinematics) and adapts six times faster than six per-leg estimates would."""
+    ratios: tuple = ()
+    extensions: tuple = ()
+    loaded: tuple = ()
+
+    def add(self, m: FootholdMeasurement, prior_t_k: float, window: int) -> "TerrainReference":
+        if not (m.accepted and m.fit == "linear" and math.isfinite(m.K) and m.K > 0):
+            return self
+        return TerrainReference((self.ratios + (m.K / prior_t_k,))[-window:],
+                                (self.extensions + (m.extension,))[-window:],
+                                (self.loaded + (m.loaded_extension,))[-window:])
+
+    def factor(self, prior_weight: int = 1) -> float:
+        """The terrain's stiffness relative to the prior scale: the median ratio, the prior
+        counting as ``prior_weight`` readings of 1 (1.0 before any reading)."""
+        values = (1.0,) * int(prior_weight) + self.ratios
+        return float(np.median(values)) if values else 1.0
+
+    def soft_extension(self) -> float:
+        return float(np.nanmedian(self.extensions)) if self.extensions else math.nan
+
+    def soft_loaded(self) -> float:
+        return float(np.nanmedian(self.loaded)) if self.loaded else math.nan
+
+
+def _shrunk(threshold: float, fraction: float, typical: float) -> float:
+    """A millimetre threshold, made relative: no larger than ``fraction`` of what this terrain's
+    soft footfalls typically read (``typical``, nan before any)."""
+    return min(threshold, fraction * typical) if math.isfinite(typical) and fraction > 0 else threshold
 
 
 @dataclasses.dataclass(frozen=True)
@@ -294,39 +347,47 @@ def _discontinuous(seq, dz, c: StiffnessExtractorConfig) -> bool:
 
 
 def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
-            *, timing: GaitTiming = GaitTiming(), t_k=None, id: int | None = None) -> FootholdMeasurement:
+            *, timing: GaitTiming = GaitTiming(), t_k=None, id: int | None = None,
+            reference: TerrainReference | None = None) -> FootholdMeasurement:
     """One footfall's measurement (module docstring). ``timing``: the gait's (Check 2); ``t_k``
     defaults to ``config.t_k`` (the core reads no file; see :func:`resolve_stiffness_scale`);
-    ``id`` to the sequence's id."""
+    ``id`` to the sequence's id; ``reference``: this terrain's soft readings so far, which make
+    the rigid and buried checks relative (``rigid_relative``, ``buried_relative``; None: the
+    millimetre thresholds as they are)."""
     c = config
     t_k = c.t_k if t_k is None else t_k
     id = sequence.id if id is None else id
+    ref = reference if reference is not None else TerrainReference()
     dz = displacement(sequence)
     reason = _rejection_before_fit(sequence, dz, c, timing)
     if reason:
         return _measurement(sequence, id, reason=reason)
-    pressed = float(np.max(sequence.fz)) >= c.rigid_min_force
-    if float(np.max(dz) - np.min(dz)) < c.rigid_extension:  # Check 3: rigid, accepted
+    peak = float(np.max(sequence.fz))
+    pressed = peak >= c.rigid_min_force
+    read = dict(extension=float(np.max(dz) - np.min(dz)), peak_force=peak, t_k=float(t_k[sequence.leg]))
+    if read["extension"] < _shrunk(c.rigid_extension, c.rigid_relative, ref.soft_extension()):  # Check 3: rigid
         if not pressed:
-            return _measurement(sequence, id, reason="light_load")
-        return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid")
+            return _measurement(sequence, id, reason="light_load", **read)
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid", **read)
     if _discontinuous(sequence, dz, c):
-        return _measurement(sequence, id, reason="discontinuity")
+        return _measurement(sequence, id, reason="discontinuity", **read)
     w = fit_window(sequence, c.peak_drop)
     dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
     if len(dzw) < max(c.min_fit_samples, 3):
-        return _measurement(sequence, id, reason="short_fit_window")
+        return _measurement(sequence, id, reason="short_fit_window", **read)
     ext, loaded = float(np.ptp(dzw)), loaded_extension(dzw, fzw, c.buried_fraction)
+    read.update(extension=ext, loaded_extension=loaded)
     # A linear spring spends (1 - buried_fraction) of its displacement on the loaded part; a foot
     # standing on a plate under a soft layer spends almost none.
-    if (c.buried_check and pressed and ext >= c.buried_min_extension and loaded < c.buried_max_loaded
+    if (c.buried_check and pressed and ext >= c.buried_min_extension
+            and loaded < _shrunk(c.buried_max_loaded, c.buried_relative, ref.soft_loaded())
             and loaded < 0.15 * ext):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
-        return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid")
+        return _measurement(sequence, id, rho=0.0, rigid=True, fit="buried_rigid", **read)
     if ext <= 0.0:
-        return _measurement(sequence, id, reason="degenerate_fit")
+        return _measurement(sequence, id, reason="degenerate_fit", **read)
     K, _, rse, mse = fit_stiffness(dzw, fzw)
-    stats = dict(K=K, rse=rse, mse=mse)
+    stats = dict(K=K, rse=rse, mse=mse, **read)
     if not math.isfinite(K):
         return _measurement(sequence, id, reason="non_finite_stiffness", **stats)
     if K <= 0.0:
@@ -356,13 +417,25 @@ class _ExtractorMemory(Message):
     last_sequence_id: int = 0
     next_id: int = 1
     outbox: tuple = ()
+    reference: TerrainReference = TerrainReference()
+
+
+def online_t_k(prior_t_k, reference: TerrainReference, config: StiffnessExtractorConfig) -> list[float]:
+    """The scale the next footfall is scored with: the prior's per-leg t_k times the terrain
+    factor (``scale: online``), or the prior itself (``scale: calibrated``)."""
+    if config.scale != "online":
+        return list(prior_t_k)
+    f = reference.factor(config.scale_prior_weight)
+    return [f * float(v) for v in prior_t_k]
 
 
 class StiffnessExtractor(LeafSystem):
     """Input ``footfall_sequences`` (outbox of FootfallSequence), output
     ``foothold_measurements`` (outbox of FootholdMeasurement, ids 1, 2, ...). Polls its input at
     ``rate_hz`` and handles every sequence newer than the last one it saw. The stiffness scale
-    is resolved once, at construction (``t_k``, ``scale_source``)."""
+    file is resolved once, at construction (``t_k``, ``scale_source``); with ``scale: online``
+    it is the prior of the scale each footfall is scored with (:func:`online_t_k`; the
+    TerrainReference is discrete state, so a fresh context starts from the prior)."""
 
     def __init__(self, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
                  timing: GaitTiming = GaitTiming()):
@@ -381,10 +454,14 @@ class StiffnessExtractor(LeafSystem):
         new = newer_than(self._u.Eval(context), mem.last_sequence_id)
         if not new:
             return
-        out = [extract(s, self.config, timing=self.timing, t_k=self.t_k, id=mem.next_id + k)
-               for k, s in enumerate(new)]
+        c, ref, out = self.config, mem.reference, []
+        for k, s in enumerate(new):
+            m = extract(s, c, timing=self.timing, t_k=online_t_k(self.t_k, ref, c), id=mem.next_id + k,
+                        reference=ref)
+            ref = ref.add(m, self.t_k[m.leg], c.scale_window)
+            out.append(m)
         state.get_mutable_abstract_state(self._memory).set_value(_ExtractorMemory(
-            new[-1].id, mem.next_id + len(out), push_outbox(mem.outbox, out, self.config.outbox_length)))
+            new[-1].id, mem.next_id + len(out), push_outbox(mem.outbox, out, c.outbox_length), ref))
 
     def CalcFootholdMeasurements(self, context, output):
         output.set_value(context.get_abstract_state(self._memory).get_value().outbox)

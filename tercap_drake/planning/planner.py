@@ -87,7 +87,10 @@ class PlannerConfig:
     lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
     coverage_spacing: float = field(0.5, rule="positive")    # lane spacing of the thesis' predetermined lawnmower [m]
     body_margin: float = field(0.6, rule="non-negative")         # nodes stay this far inside the arena (feet inside) [m]
-    distance_budget: float = field(12.0, rule="non-negative", max=1e5)  # total distance to walk [m]; 0: until P_g ends
+    # Total distance to walk [m]. 0: a run sets it from planner.budget_fraction of the arena's
+    # full lawnmower (tercap_drake.runs.exploration.distance_budget); the core then walks until
+    # P_g ends.
+    distance_budget: float = field(0.0, rule="non-negative", max=1e5)
     adaptive_threshold: float = field(0.5, rule="in [0, 1]")  # rho below this counts as stiffer than the majority
     adaptive_floor: float = field(0.05, rule="in [0, 1]")     # smallest cell weight of the adaptive objective
     adaptive_weight: str = "level_set"  # "level_set": 2 min(P, 1 - P) | "stiff": P (cell_weights)

@@ -63,6 +63,10 @@ class PlannerSystemConfig:
     # path (0: plan inside the update, as a planner in the loop would), and where it runs.
     latency_s: float = field(1.0, rule="non-negative")
     worker: str = "process"
+    # The distance budget when planner.distance_budget is 0 (the default): this fraction of the
+    # length of the arena's full predetermined lawnmower (coverage_spacing lanes), so an arena of
+    # any size is covered about as well (15.3 m on the 4.6 m built-in arenas). docs/unseen-terrain.md.
+    budget_fraction: float = field(0.5, rule="non-negative", max=100.0)
 
 
 class _CoreHolder(Shared):

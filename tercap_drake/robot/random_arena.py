@@ -55,3 +55,74 @@ def random_scenario(seed: int, planks=(1, 3), plates=(2, 4)) -> scn.Scenario:
                       patches=patches, buried=buried, start=scn.Start(xy=list(start), yaw=0.0))
     scn.validate_scenario(sc, label=sc.name)
     return sc
+
+
+# --------------------------------------------------------------------------- physics arenas
+
+# Seeds of random_physics_scenario used while tuning (docs/unseen-terrain.md); every other seed
+# is held out. The held-out table is the seeds HELD_OUT_SEEDS.
+DEVELOPMENT_SEEDS = (1, 2, 3, 4)
+HELD_OUT_SEEDS = tuple(range(101, 111))
+SOFT = ("mattress", "foam")
+
+
+def random_physics_scenario(seed: int, size=(3.0, 4.6), layer=(0.1, 0.3), planks=(0, 2), plates=(1, 3),
+                            depth=(0.01, 0.03), minority=(0, 2)) -> scn.Scenario:
+    """A random arena for the physics pipeline (same seed, same arena), for testing on terrain
+    the pipeline was not tuned on (issue 20): a rectangle ``size`` m a side of one soft majority
+    (mattress or foam) ``layer`` m thick, a few ``minority`` patches of the other soft material,
+    ``planks`` rigid planks on the surface and ``plates`` steel plates (0.25-0.45 m square)
+    ``depth`` m under the surface, away from the planks, each other and the start corner.
+    Everything is drawn uniformly in the given ranges."""
+    rng = np.random.default_rng([20261218, int(seed)])
+    W, H = (float(round(rng.uniform(*size), 2)) for _ in range(2))
+    t = float(round(rng.uniform(*layer), 3))
+    majority = SOFT[int(rng.integers(2))]
+    other = SOFT[1 - SOFT.index(majority)]
+    start = (0.6, 0.6)
+    keep_clear = (start[0], start[1], 0.6, 0.6)   # the robot starts on the majority
+    boxes, patches, buried = [], [], []
+
+    def place(w, h, avoid, tries=300):
+        for _ in range(tries):
+            c = (rng.uniform(EDGE + w / 2, W - EDGE - w / 2), rng.uniform(EDGE + h / 2, H - EDGE - h / 2))
+            box = (c[0], c[1], w, h)
+            if not any(_overlaps(box, b, GAP) for b in avoid + [keep_clear]):
+                return box
+        return None
+
+    soft_patches = []
+    for _ in range(int(rng.integers(minority[0], minority[1] + 1))):
+        w, h = rng.uniform(0.6, 1.2), rng.uniform(0.6, 1.2)
+        box = place(w, h, soft_patches)
+        if box is not None:
+            soft_patches.append(box)
+            patches.append(scn.Patch(material=other, center=[float(box[0]), float(box[1])],
+                                     size=[float(box[2]), float(box[3])]))
+    n_planks = 0
+    for _ in range(int(rng.integers(planks[0], planks[1] + 1))):
+        w, h = rng.uniform(0.25, 0.35), rng.uniform(0.8, min(1.4, 0.5 * min(W, H)))
+        if rng.random() < 0.5:
+            w, h = h, w
+        box = place(w, h, boxes)
+        if box is not None:
+            boxes.append(box)
+            n_planks += 1
+            patches.append(scn.Patch(material="plank", center=[float(box[0]), float(box[1])],
+                                     size=[float(box[2]), float(box[3])]))
+    for _ in range(int(rng.integers(plates[0], plates[1] + 1))):
+        s = float(rng.uniform(0.25, 0.45))
+        box = place(s, s, boxes)
+        if box is not None:
+            boxes.append(box)
+            buried.append(scn.Buried(material="plate", center=[float(box[0]), float(box[1])], size=[s, s],
+                                     depth=float(round(rng.uniform(*depth), 4))))
+    sc = scn.Scenario(name=f"physics_{seed}",
+                      description=(f"random physics arena, seed {seed}: {W} x {H} m of {majority} {t} m thick, "
+                                   f"{len(soft_patches)} {other} patches, "
+                                   f"{n_planks} planks, {len(buried)} plates "
+                                   f"{', '.join(f'{b.depth * 100:.1f}' for b in buried)} cm deep"),
+                      arena=scn.Arena(size=[W, H], resolution=0.05), layer_thickness=t, default_material=majority,
+                      patches=patches, buried=buried, start=scn.Start(xy=list(start), yaw=0.0))
+    scn.validate_scenario(sc, label=sc.name)
+    return sc

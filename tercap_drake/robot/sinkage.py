@@ -50,7 +50,7 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
                  buried_depth: float | None = None, layer_thickness: float = scn.Scenario.layer_thickness,
                  materials: dict | None = None, patches=None, foot_xy=(0.5, 0.5),
-                 seamless: bool = True) -> SinkageResult:
+                 seamless: bool = True, buried_cover: bool = True) -> SinkageResult:
     """Static sinkage of one foot under ``load_n`` on a 1 m patch of ``material`` (contact
     settings default to the simulation's, SimConfig).
 
@@ -71,7 +71,7 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
                                contact_model="hydroelastic_with_fallback" if contact_model == "hydroelastic" else "point")
     plant, scene_graph = AddMultibodyPlant(cfg, builder)
     contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint, seamless=seamless,
-                                    foot_geometry=foot_geometry)
+                                    foot_geometry=foot_geometry, buried_cover=buried_cover)
     sap = approximation == "sap"
     geometry = terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
     mass = load_n / d.GRAVITY

@@ -52,6 +52,9 @@ class ContactConfig:
     foot_resolution_hint: float = field(0.005, rule="positive")   # [m] tessellation of the model's sphere feet
     foot_point_stiffness: float = field(1.0e6, rule="positive")   # feet's own share in point contact (combined in series)
     seamless: bool = True                 # one volume per material (False: one box per tile)
+    # The soft layer over a rigid buried object is as stiff as its own thickness (cover_boxes);
+    # False: the object changes nothing until a foot touches it (the model before).
+    buried_cover: bool = True
 
 
 def _proximity(material: scn.Material, config: ContactConfig, sap: bool) -> ProximityProperties:
@@ -233,6 +236,49 @@ def _add_soft_region(plant, world, xs, ys, mats, names, name, table, config, sap
     return gid, scn.TerrainBox(name, lo[0], hi[0], lo[1], hi[1], 0.0, t)
 
 
+def cover_boxes(scenario: scn.Scenario, table: dict) -> list:
+    """The soft layer left above each rigid buried object, as boxes of the surface material with
+    the object's depth as their thickness (one per surface tile the object lies under).
+
+    Why: a soft layer of thickness h on rigid ground is stiffer the thinner it is (an elastic
+    foundation's stiffness goes as E / h; Drake's compliant box of thickness h has a pressure
+    gradient of E / (h / 2) from its top face down to its mid-plane). The surface layer's own
+    volume knows nothing of the object inside it: alone it lets a foot sink through the same
+    field down to the object's top and then stop (a plate "changes nothing until touched"). The
+    cover box, added where the object lies and overlapping the layer, supplies the difference.
+    It is 2 d thick (d the depth), so its field rises all the way from the surface to the
+    object's top (its mid-plane; the lower half lies inside and under the rigid object, where no
+    foot goes), and its modulus is 2 E (1 - d / t) (t the layer's thickness): the two fields add
+    to the gradient of a d-thick layer, 2 E / d, so the foot feels the object through the soft
+    layer as a real mattress over a plate does (thesis 6.3, experiment 2). At its side faces the
+    cover's field falls to zero while the layer's runs on: no soft crack at the object's edge.
+    See docs/terrain-physics.md."""
+    xs, ys, mats = scn.surface_tiling(scenario)
+    t = scenario.layer_thickness
+    out = []
+    for i, b in enumerate(scenario.buried):
+        if not table[b.material].rigid or not 0.0 < b.depth < t:
+            continue
+        x0, x1 = b.center[0] - b.size[0] / 2, b.center[0] + b.size[0] / 2
+        y0, y1 = b.center[1] - b.size[1] / 2, b.center[1] + b.size[1] / 2
+        for r in range(len(ys) - 1):
+            for c in range(len(xs) - 1):
+                m = mats[r, c]
+                bx0, bx1, by0, by1 = max(x0, xs[c]), min(x1, xs[c + 1]), max(y0, ys[r]), min(y1, ys[r + 1])
+                if table[m].rigid or bx1 - bx0 < 1e-6 or by1 - by0 < 1e-6:
+                    continue
+                out.append(scn.TerrainBox(m, float(bx0), float(bx1), float(by0), float(by1), 0.0,
+                                          2.0 * float(b.depth), buried_id=-2 - i))
+    return out
+
+
+def _cover_material(material: scn.Material, depth: float, layer: float) -> scn.Material:
+    """The cover's share of a d-thick layer (see cover_boxes): modulus 2 E (1 - d/t), and in
+    point contact a spring k (t/d - 1) in parallel with the layer's k."""
+    return dataclasses.replace(material, hydroelastic_modulus=2.0 * material.hydroelastic_modulus * (1.0 - depth / layer),
+                               point_stiffness=material.point_stiffness * (layer / depth - 1.0))
+
+
 @dataclasses.dataclass
 class TerrainGeometry:
     """What the terrain added: geometry ids with the box they stand for (a seamless material
@@ -274,6 +320,14 @@ def add_terrain(plant, scenario: scn.Scenario, config: ContactConfig, *, sap: bo
             if b.buried_id >= 0:
                 color[3] = min(color[3], 0.5)
             plant.RegisterVisualGeometry(world, X, shape, name + "_visual", color)
+    if config.buried_cover:
+        for k, b in enumerate(cover_boxes(scenario, table)):
+            shape = Box(b.x1 - b.x0, b.y1 - b.y0, b.thickness)
+            X = RigidTransform([0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1), -0.5 * b.thickness])
+            mat = _cover_material(table[b.material], 0.5 * b.thickness, scenario.layer_thickness)
+            gid = plant.RegisterCollisionGeometry(world, X, shape, f"cover_{-2 - b.buried_id}_{k}_{b.material}",
+                                                  _proximity(mat, config, sap))
+            out[gid] = b
     return TerrainGeometry(out, table)
 
 

@@ -29,6 +29,32 @@ def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3) -> d
                               "mask_cells")}
 
 
+def distance_budget(config, scenario) -> float:
+    """The distance an exploration walks [m]: ``planner.planner.distance_budget`` when set
+    (``--budget-m``), else ``planner.budget_fraction`` of the length of the arena's full
+    predetermined lawnmower (so an unknown arena of any size is covered about as well)."""
+    from tercap_drake.config import ConfigError
+    from tercap_drake.planning.measurement_model import full_lawnmower_length
+    pc = config.planner
+    if pc.planner.distance_budget > 0:
+        return float(pc.planner.distance_budget)
+    if pc.budget_fraction <= 0:
+        raise ConfigError("planner.planner.distance_budget, planner.budget_fraction: both 0; an exploration "
+                          "needs a distance budget (set --budget-m or a fraction > 0)")
+    return float(pc.budget_fraction * full_lawnmower_length(scenario, pc.planner))
+
+
+def with_budget(config, scenario):
+    """``config`` with ``planner.planner.distance_budget`` resolved (:func:`distance_budget`)."""
+    import copy
+    budget = distance_budget(config, scenario)
+    if budget == config.planner.planner.distance_budget:
+        return config
+    out = copy.deepcopy(config)
+    out.planner.planner.distance_budget = budget
+    return out
+
+
 def explore_duration(config) -> float:
     """A cap on simulated time for an exploration: the budget at full steps, with turns,
     replans and a slow terrain (the run ends when the budget is walked)."""
@@ -43,6 +69,8 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     budget (or ``duration`` of simulated time); returns the RunResult (metrics: the planner's
     figures, the map's score against the ground truth, the footfall summary)."""
     from tercap_drake.runs.run import Run, RunSpec
+
+    config = with_budget(config, scenario)
 
     def finished(run) -> bool:  # the final path handed over, and the gait done with that path
         status = run.eval(run.pipe.planner, "planner_status")
@@ -104,6 +132,7 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
     if out:
         out.mkdir(parents=True, exist_ok=True)
 
+    config = with_budget(config, scenario)
     pc = config.planner
     budget = pc.planner.distance_budget
     r = run_measurement_model(scenario, pc.kind, pc.planner.seed, budget, planner_cfg=pc.planner,

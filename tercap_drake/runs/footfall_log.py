@@ -27,7 +27,8 @@ def measurement_row(m: FootholdMeasurement, scenario, table) -> dict:
     return {"time": m.time, "leg": m.leg, "sequence": m.sequence, "x": m.x, "y": m.y, "K": m.K,
             "rse": m.rse, "mse": m.mse, "rho": m.rho, "accepted": m.accepted,
             "reject_reason": m.reject_reason, "truth_material": material, "truth_rigid": rigid,
-            "fit": m.fit, "truth_border": border}
+            "fit": m.fit, "truth_border": border, "extension": m.extension,
+            "loaded_extension": m.loaded_extension, "peak_force": m.peak_force, "t_k": m.t_k}
 
 
 @dataclasses.dataclass

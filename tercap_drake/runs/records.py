@@ -25,7 +25,8 @@ from typing import Any, Iterable
 import numpy as np
 
 FOOTFALL_COLUMNS = ["time", "leg", "sequence", "x", "y", "K", "rse", "mse", "rho", "accepted",
-                    "reject_reason", "truth_material", "truth_rigid", "fit", "truth_border"]
+                    "reject_reason", "truth_material", "truth_rigid", "fit", "truth_border",
+                    "extension", "loaded_extension", "peak_force", "t_k"]
 
 
 class CsvRecorder:

@@ -1,0 +1,143 @@
+"""Terrain the pipeline was not calibrated on (issue 20): the random physics arenas, the online
+stiffness scale, the relative rigid checks and the distance budget that fits the arena."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tercap_drake.config import ConfigError
+from tercap_drake.perception.stiffness import (
+    THESIS_T_K,
+    StiffnessExtractorConfig,
+    TerrainReference,
+    extract,
+    online_t_k,
+)
+from tercap_drake.planning.measurement_model import full_lawnmower_length
+from tercap_drake.robot import random_arena
+from tercap_drake.robot import scenario as scn
+from tercap_drake.run_config import RunConfig, load_run_config
+from tercap_drake.runs.exploration import distance_budget, with_budget
+from test_stiffness import T15, spring_sequence
+
+CFG = StiffnessExtractorConfig(scale_file="")
+
+
+# --------------------------------------------------------------------------- arenas
+
+@pytest.mark.parametrize("seed", random_arena.DEVELOPMENT_SEEDS + random_arena.HELD_OUT_SEEDS)
+def test_physics_arenas_are_seeded_and_in_range(seed):
+    sc = random_arena.random_physics_scenario(seed)
+    assert sc == random_arena.random_physics_scenario(seed)          # same seed, same arena
+    assert 3.0 <= min(sc.arena.size) and max(sc.arena.size) <= 4.6
+    assert 0.1 <= sc.layer_thickness <= 0.3 and sc.default_material in ("mattress", "foam")
+    planks = [p for p in sc.patches if p.material == "plank"]
+    assert len(planks) <= 2 and 1 <= len(sc.buried) <= 3
+    assert all(0.01 <= b.depth <= 0.03 and b.material == "plate" for b in sc.buried)
+    for b in sc.buried:                     # every plate lies under soft ground
+        assert scn.material_at(sc, *b.center) in ("mattress", "foam")
+    assert scn.truth_at(sc, *sc.start.xy) == (sc.default_material, False)   # starts on the majority
+
+
+def test_development_and_held_out_seeds_differ_and_arenas_vary():
+    assert not set(random_arena.DEVELOPMENT_SEEDS) & set(random_arena.HELD_OUT_SEEDS)
+    arenas = [random_arena.random_physics_scenario(s) for s in random_arena.HELD_OUT_SEEDS]
+    assert len({a.default_material for a in arenas}) == 2
+    assert np.ptp([a.layer_thickness for a in arenas]) > 0.1
+
+
+def test_generated_scenarios_load_by_name_and_round_trip_as_yaml(tmp_path):
+    sc = scn.load_scenario("physics_101")
+    assert sc == random_arena.random_physics_scenario(101)
+    assert scn.load_scenario("random_3") == random_arena.random_scenario(3)
+    path = tmp_path / "arena.yaml"
+    path.write_text(scn.scenario_yaml(sc))
+    assert scn.load_scenario(path) == sc
+    with pytest.raises(ConfigError, match="physics_SEED"):
+        scn.load_scenario("physics_x")
+
+
+# --------------------------------------------------------------------------- online scale
+
+def _walk(K_of, n, config=CFG, prior=THESIS_T_K):
+    """Score n footfalls (legs in turn) with the StiffnessExtractor's online scale update."""
+    ref, out = TerrainReference(), []
+    for k in range(n):
+        leg = k % 6
+        m = extract(spring_sequence(K_of(k, leg), leg=leg, seed=k, id=k + 1), config, timing=T15,
+                    t_k=online_t_k(prior, ref, config), reference=ref)
+        ref = ref.add(m, prior[leg], config.scale_window)
+        out.append(m)
+    return out, ref
+
+
+def test_online_scale_follows_a_stiffer_soft_layer():
+    # Ground twice as stiff as the calibration (a thinner layer): the calibrated scale reads it
+    # rho 0.5 everywhere, the online one as soft as the reference after a footfall or two.
+    stiffer = lambda k, leg: 2.0 * THESIS_T_K[leg]
+    online, ref = _walk(stiffer, 24)
+    calibrated, _ = _walk(stiffer, 24, dataclasses.replace(CFG, scale="calibrated"))
+    assert all(m.accepted for m in online)
+    assert np.median([m.rho for m in calibrated]) == pytest.approx(0.5, abs=0.03)
+    assert min(m.rho for m in online[2:]) > 0.95
+    assert ref.factor() == pytest.approx(2.0, rel=0.05)
+    assert online[-1].t_k == pytest.approx(2.0 * THESIS_T_K[online[-1].leg], rel=0.05)
+
+
+def test_a_stiff_minority_does_not_move_the_scale():
+    # One footfall in five on a plate (3 x stiffer): the median ignores them, and they read stiff.
+    plate = lambda k, leg: THESIS_T_K[leg] * (3.0 if k % 5 == 4 else 1.0)
+    out, ref = _walk(plate, 40)
+    assert ref.factor() == pytest.approx(1.0, rel=0.05)
+    on_plate = [m.rho for k, m in enumerate(out) if k % 5 == 4]
+    assert max(on_plate) < 0.4
+
+
+def test_prior_weight_and_window():
+    ref = TerrainReference()
+    assert ref.factor(1) == 1.0 and ref.factor(0) == 1.0
+    ratios = TerrainReference(ratios=(2.0, 2.0, 2.0))
+    assert ratios.factor(1) == 2.0 and ratios.factor(5) == 1.0
+    m = extract(spring_sequence(4000.0, leg=0), CFG, timing=T15)
+    for _ in range(10):
+        ref = ref.add(m, THESIS_T_K[0], window=4)
+    assert len(ref.ratios) == 4
+
+
+def test_rigid_threshold_shrinks_with_a_stiffer_terrain_and_never_grows():
+    seq = spring_sequence(15000.0, peak_force=70.0)      # sinks ~4.7 mm: not rigid at 4 mm
+    ext = extract(seq, CFG, timing=T15).extension
+    assert not extract(seq, CFG, timing=T15).rigid
+    loose = dataclasses.replace(CFG, rigid_extension=ext + 0.001)
+    assert extract(seq, loose, timing=T15).rigid            # the absolute threshold calls it rigid
+    # ... but on ground whose soft footfalls sink only 8 mm, 30 % of that is 2.4 mm: not rigid.
+    stiff_soft = TerrainReference(ratios=(1.0,), extensions=(0.008,), loaded=(0.005,))
+    assert not extract(seq, loose, timing=T15, reference=stiff_soft).rigid
+    # A soft terrain sinking 50 mm does not raise the threshold above the absolute one.
+    soft = TerrainReference(ratios=(1.0,), extensions=(0.05,), loaded=(0.03,))
+    assert not extract(seq, CFG, timing=T15, reference=soft).rigid
+
+
+def test_scale_is_a_checked_key():
+    assert RunConfig().perception.extractor.scale == "online"
+    with pytest.raises(ConfigError, match="perception.extractor.scale"):
+        load_run_config(overrides=[("perception.extractor.scale", "sometimes")])
+
+
+# --------------------------------------------------------------------------- budget
+
+def test_default_budget_is_half_the_arenas_lawnmower():
+    cfg = RunConfig()
+    for name in ("majority_mattress", "physics_101", "physics_4"):
+        sc = scn.load_scenario(name)
+        full = full_lawnmower_length(sc)
+        assert distance_budget(cfg, sc) == pytest.approx(0.5 * full)
+        assert with_budget(cfg, sc).planner.planner.distance_budget == pytest.approx(0.5 * full)
+    assert cfg.planner.planner.distance_budget == 0.0            # with_budget copies
+    sc = scn.load_scenario("majority_mattress")
+    assert distance_budget(load_run_config(overrides=[("planner.planner.distance_budget", 7.0)]), sc) == 7.0
+    assert distance_budget(load_run_config(overrides=[("planner.budget_fraction", 0.25)]), sc) == \
+        pytest.approx(0.25 * full_lawnmower_length(sc))
+    with pytest.raises(ConfigError, match="budget_fraction"):
+        distance_budget(load_run_config(overrides=[("planner.budget_fraction", 0.0)]), sc)
