@@ -136,7 +136,7 @@ class FootholdMeasurement(Message):
     rigid: bool
     accepted: bool
     reject_reason: str = ""
-    fit: str = ""   # "linear" (5.4.3), "stiff" (poor fit, K >= 3 t_k), "rigid" (Check 3), "buried_rigid"; "" if rejected
+    fit: str = ""   # "linear" (5.4.3), "stiff" (poor fit, K >= 2 t_k), "kinked" (a Check 4 jump, K >= 2 t_k), "rigid" (Check 3), "buried_rigid"; "" if rejected
     # What the checks read (nan when not reached): the ramp's sinkage max(dz) - min(dz) [m], its
     # loaded part's (loaded_extension) [m], the peak GRF [N] and the leg's scale t_k used [N/m].
     extension: float = math.nan

@@ -227,8 +227,11 @@ def test_no_fitness_plateau_where_nodes_are_clipped():
 
 
 def test_lanes_and_cut():
+    # P_g: lanes two stance radii (1.1 m) apart at most, spread evenly over the body margin.
     coarse = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), PlannerConfig().lanes(), 0.6, centred=True)
-    assert coarse[1:, 1].min() == pytest.approx(1.15) and coarse[:, 1].max() == pytest.approx(3.45)
+    np.testing.assert_allclose(np.unique(coarse[:, 1]), [0.6, 1.7333333, 2.8666667, 4.0], atol=1e-6)
+    wide = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), 2.37, 0.6, centred=True)
+    assert wide[1:, 1].min() == pytest.approx(1.15) and wide[:, 1].max() == pytest.approx(3.45)
     fine = lawnmower_lanes((4.6, 4.6), (0.6, 0.6, 0.0), 0.5, 0.6, centred=False)
     assert len(np.unique(fine[:, 1])) == 8 and polyline_length(fine) == pytest.approx(30.6)
     cut = cut_at(fine, 5.0)
@@ -465,4 +468,4 @@ def test_adaptive_is_an_alias_of_the_value_weighted_planner():
                           cell_weights(snap, PlannerConfig(objective="cmaes_value_weighted")))
     assert cell_weights(prior_map(GpMapConfig(), scn.map_grid(sc)), PlannerConfig(objective="cmaes")) is None
     PlannerConfig(objective="adaptive").validate()
-    assert PlannerSystemConfig().kind == "adaptive"  # the main job's default, unchanged
+    assert PlannerSystemConfig().kind == "cmaes"  # the main job's default since issue 20 (the thesis' objective)

@@ -127,13 +127,13 @@ def test_scale_is_a_checked_key():
 
 # --------------------------------------------------------------------------- budget
 
-def test_default_budget_is_half_the_arenas_lawnmower():
+def test_default_budget_is_most_of_the_arenas_lawnmower():
     cfg = RunConfig()
     for name in ("majority_mattress", "physics_101", "physics_4"):
         sc = scn.load_scenario(name)
         full = full_lawnmower_length(sc)
-        assert distance_budget(cfg, sc) == pytest.approx(0.5 * full)
-        assert with_budget(cfg, sc).planner.planner.distance_budget == pytest.approx(0.5 * full)
+        assert distance_budget(cfg, sc) == pytest.approx(0.9 * full)
+        assert with_budget(cfg, sc).planner.planner.distance_budget == pytest.approx(0.9 * full)
     assert cfg.planner.planner.distance_budget == 0.0            # with_budget copies
     sc = scn.load_scenario("majority_mattress")
     assert distance_budget(load_run_config(overrides=[("planner.planner.distance_budget", 7.0)]), sc) == 7.0
@@ -141,3 +141,48 @@ def test_default_budget_is_half_the_arenas_lawnmower():
         pytest.approx(0.25 * full_lawnmower_length(sc))
     with pytest.raises(ConfigError, match="budget_fraction"):
         distance_budget(load_run_config(overrides=[("planner.budget_fraction", 0.0)]), sc)
+
+
+# --------------------------------------------------------------------------- physics
+
+@pytest.mark.slow
+def test_a_plate_3cm_under_a_mattress_is_felt_while_walking(tmp_path):
+    """Issue 20: plates 3 cm under the surface of a 0.2 m mattress must be found. The robot walks
+    across a plate strip (all the arena's width) buried 3 cm deep: the footfalls over it read
+    stiff (rho < 0.5), those on the mattress around it soft, with the default (online) scale."""
+    import os
+
+    from tercap_drake.locomotion import paths
+    from tercap_drake.runs.walking import run_walk
+    full = os.environ.get("TERCAP_FULL") == "1"
+    sc = scn.Scenario(name="plate_strip", arena=scn.Arena(size=[2.6, 1.2]), layer_thickness=0.2,
+                      default_material="mattress", start=scn.Start(xy=[0.5, 0.6]),
+                      buried=[scn.Buried(material="plate", center=[1.45, 0.6], size=[0.5, 1.2], depth=0.03)])
+    scn.validate_scenario(sc)
+    path = paths.make_path("straight", sc, length=1.8 if full else 1.4)
+    run_walk(sc, RunConfig().validate(), path, path_name="straight", out_dir=tmp_path)
+    from tercap_drake.runs.records import read_footfalls
+    ff = read_footfalls(tmp_path / "footfalls.csv")
+    acc = ff["accepted"] > 0.5
+    inner = acc & (ff["truth_rigid"] > 0.5) & (ff["truth_border"] < 0.5)
+    soft = acc & (ff["truth_rigid"] < 0.5) & (ff["truth_border"] < 0.5) & (ff["x"] > 0.7)
+    assert inner.sum() >= 3 and soft.sum() >= 6
+    assert np.median(ff["rho"][inner]) < 0.5
+    assert np.median(ff["rho"][soft]) > 0.8
+    assert np.median(ff["K"][inner]) > 2.0 * np.median(ff["K"][soft])
+
+
+def test_a_jump_in_a_stiff_ramp_is_read_and_in_a_soft_one_rejected():
+    from test_stiffness import modified
+    for K, expect in ((2300.0, "discontinuity"), (9000.0, "kinked")):
+        seq = spring_sequence(K, leg=2, noise=0.5)
+        fz = np.array(seq.fz)
+        fz[120:] += 45.0          # a 45 N step, above max_force_jump (40 N)
+        m = extract(modified(seq, fz=fz), CFG, timing=T15)
+        assert (m.fit if m.accepted else m.reject_reason) == expect
+        if m.accepted:
+            assert m.rho < 0.5 and not m.rigid
+    gap = spring_sequence(9000.0)
+    t = np.array(gap.t)
+    t[150:] += 0.1                # missing samples: nothing to read, whatever the stiffness
+    assert extract(modified(gap, t=t), CFG, timing=T15).reject_reason == "discontinuity"

@@ -12,10 +12,10 @@ def add_arguments(parser) -> None:
                         help="cmaes (thesis objective, eq. 12), cmaes_value_weighted (alias adaptive: "
                              "variance weighted by how undecided the stiff call is), greedy (the best of fixed "
                              "local paths), random (random local paths) or lawnmower (the thesis' "
-                             "predetermined path); default: the config's planner.kind (adaptive)")
+                             "predetermined path); default: the config's planner.kind (cmaes)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
-                        help="distance to walk [m] (default: planner.budget_fraction, 0.5, of the arena's full "
-                             "lawnmower path: 15.3 m on the built-in 4.6 m arenas)")
+                        help="distance to walk [m] (default: planner.budget_fraction, 0.9, of the arena's full "
+                             "lawnmower path: 27.5 m on the built-in 4.6 m arenas)")
     parser.add_argument("--seed", type=common.seed_int, default=None,
                         help="planner seed (positive integer; default: the config's planner.planner.seed, 1)")
     parser.add_argument("--duration", type=common.positive_float, default=None, help="cap on simulated seconds")

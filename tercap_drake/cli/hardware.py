@@ -28,7 +28,7 @@ def add_arguments(parser) -> None:
                              "exploration of tercap explore)")
     parser.add_argument("--length", type=common.finite_float, default=1.0, help="straight path length [m]")
     parser.add_argument("--planner", choices=PLANNERS, default=None,
-                        help="with --path explore: the planner (default: the config's planner.kind, adaptive)")
+                        help="with --path explore: the planner (default: the config's planner.kind, cmaes)")
     parser.add_argument("--budget-m", type=common.positive_float, default=None,
                         help="with --path explore: distance to walk [m] (default: planner.budget_fraction of the arena's "
                              "full lawnmower, as tercap explore)")

@@ -72,6 +72,12 @@ def walked_mask(grid, footfall_xy, radius: float = 0.3) -> np.ndarray:
     return (d <= radius).reshape(grid.shape)
 
 
+def known_mask(std, prior_std: float, fraction: float = 0.8) -> np.ndarray:
+    """The walked part of a map: cells whose std is below ``fraction`` of its prior value (the
+    map has learned something there), whatever path the data came from."""
+    return np.asarray(std, float) < fraction * float(prior_std)
+
+
 def blobs(stiff: np.ndarray) -> tuple[np.ndarray, int]:
     """8-connected labels of a boolean image and their count."""
     labels, n = ndimage.label(stiff, structure=EIGHT)

@@ -42,11 +42,17 @@ from tercap_drake.messages import (
 )
 
 
+def prior_std(config: GpMapConfig) -> float:
+    """The map's std before any measurement (the kernel's unit variance, plus the noise when
+    the map reports an observation's std)."""
+    return float(np.sqrt(1.0 + (config.noise if config.std_includes_noise else 0.0)))
+
+
 def prior_map(config: GpMapConfig, grid) -> StiffnessMap:
     """The map before any measurement: prior mean and prior std everywhere."""
     shape = (len(grid.y), len(grid.x))
     legs = config.num_legs if config.per_leg else 0
-    std = np.sqrt(1.0 + (config.noise if config.std_includes_noise else 0.0))
+    std = prior_std(config)
     return StiffnessMap(x=frozen_array(grid.x), y=frozen_array(grid.y),
                         mean=frozen_array(np.full(shape, config.prior_mean)),
                         std=frozen_array(np.full(shape, std)),

@@ -26,7 +26,11 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
      reading on planks and plates peaked at 85 N or more, while the soft footfalls read rigid
      inside the mattress were a foot re-touching its own pit at 24-30 N;
    * Check 4, ``discontinuity``: a time gap above ``max_time_gap`` or a sample-to-sample jump of
-     the GRF above ``max_force_jump`` or of dz above ``max_displacement_jump``;
+     the GRF above ``max_force_jump`` or of dz above ``max_displacement_jump``. A jump is kept
+     (``fit = "kinked"``) when the ramp's fit is at least ``kink_ratio`` (2) times as stiff as
+     the leg's reference: a foot that meets a buried object part-way through its stance steps
+     in force, and rejecting it threw away the footfalls that found the object (issue 20);
+     a jump on a ramp as soft as the terrain stays a rejection;
 3. a least-squares line F = K dz + b over the window from touch-down (first LND sample) to the
    weight-acceptance peak of the GRF (5.4.3; see :func:`fit_window` for how the peak is read), rejected as ``short_fit_window`` or ``degenerate_fit``
    when it cannot be fitted, ``non_finite_stiffness`` / ``negative_stiffness`` (K <= 0), then
@@ -40,12 +44,22 @@ Stage: perception, after the EFSM. For each completed FootfallSequence:
    40% of the peak still sinks > 10 mm, also when the ramp ends in a load step (the other tripod
    lifting) that a 65% fraction would take for a plate. One line fits such a kinked ramp badly, so
    without this check the quality gates would reject exactly the footfalls that found the object;
-   likewise a fit that fails the gates but is at least ``stiff_ratio`` (3) times as stiff as the
+   likewise a fit that fails the gates but is at least ``stiff_ratio`` (2) times as stiff as the
    leg's reference is kept (``fit = "stiff"``): its rho is small whatever the fit's error;
 4. the score rho = min(t_k[leg] / K, 1) (eq. 9), t_k the per-leg mattress stiffness of the
    stiffness scale: an installed scale (``tercap calibrate --install``), else the package's
    models/stiffness_scale.yaml (the simulated Daisy's own calibration on the mattress), else
    ``t_k`` (the thesis' Table 5 means by default; :func:`resolve_stiffness_scale`).
+
+Beyond the thesis, for ground the robot was not calibrated on (``scale: online``, the
+default; docs/unseen-terrain.md): the file's t_k is only the prior. The extractor keeps a
+:class:`TerrainReference` of the last ``scale_window`` soft readings (accepted, linear fits) and
+scores each footfall with t_k times their median K / t_k (:func:`online_t_k`), so the majority
+ground reads rho ~1 whatever its stiffness (a 0.1 m mattress reads 1.35 x as stiff as the 0.2 m
+one the scale was calibrated on) and a buried plate, several times stiffer, still reads low.
+The same reference makes Check 3 and the buried check relative: their millimetre thresholds
+shrink to ``rigid_relative`` / ``buried_relative`` of the terrain's median soft sinkage when that
+is smaller, so a stiff soft layer is not called rigid. ``scale: calibrated`` is the thesis.
 
 The stiffness scale file (``models/stiffness_scale.yaml``, written by the calibration command)::
 
@@ -140,7 +154,10 @@ class StiffnessExtractorConfig:
     buried_fraction: float = field(0.4, rule="in (0, 1)")   # "loaded": force above this fraction of the ramp's peak
     buried_min_extension: float = field(0.006, rule="non-negative")  # the buried check needs a ramp that sank this far [m]
     buried_max_loaded: float = field(0.002, rule="non-negative")     # ... and whose loaded part sank less than this [m]
-    stiff_ratio: float = field(3.0, rule="non-negative", unlimited=True)    # a fit failing the gates is kept if K >= this x t_k (0: never)
+    # A fit failing the gates is kept if K >= this x t_k (0: never). 2 (was 3): rho <= 0.5 is a
+    # stiff call either way, and a plate under a soft layer reads 2-3 x (docs/terrain-physics.md).
+    stiff_ratio: float = field(2.0, rule="non-negative", unlimited=True)
+    kink_ratio: float = field(2.0, rule="non-negative", unlimited=True)     # a Check 4 jump is kept if K >= this x t_k (0: never)
     max_rse: float = field(35.0, rule="positive", unlimited=True)
     max_mse: float = field(85.0, rule="positive", unlimited=True)
     outbox_length: int = field(OUTBOX_LENGTH, rule="at least 1", max=100_000)
@@ -340,10 +357,13 @@ def _rejection_before_fit(seq, dz, c: StiffnessExtractorConfig, timing: GaitTimi
     return None
 
 
-def _discontinuous(seq, dz, c: StiffnessExtractorConfig) -> bool:
-    return bool(np.max(np.diff(seq.t)) > c.max_time_gap
-                or np.max(np.abs(np.diff(seq.fz))) > c.max_force_jump
-                or np.max(np.abs(np.diff(dz))) > c.max_displacement_jump)
+def _discontinuous(seq, dz, c: StiffnessExtractorConfig) -> str:
+    """Check 4: "gap" (samples missing: nothing to read), "jump" (a step in GRF or dz), or ""."""
+    if np.max(np.diff(seq.t)) > c.max_time_gap:
+        return "gap"
+    if np.max(np.abs(np.diff(seq.fz))) > c.max_force_jump or np.max(np.abs(np.diff(dz))) > c.max_displacement_jump:
+        return "jump"
+    return ""
 
 
 def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = StiffnessExtractorConfig(),
@@ -369,7 +389,8 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         if not pressed:
             return _measurement(sequence, id, reason="light_load", **read)
         return _measurement(sequence, id, rho=0.0, rigid=True, fit="rigid", **read)
-    if _discontinuous(sequence, dz, c):
+    jump = _discontinuous(sequence, dz, c)
+    if jump == "gap" or (jump and not c.kink_ratio > 0):
         return _measurement(sequence, id, reason="discontinuity", **read)
     w = fit_window(sequence, c.peak_drop)
     dzw, fzw = dz[w], np.asarray(sequence.fz, float)[w]
@@ -379,7 +400,7 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
     read.update(extension=ext, loaded_extension=loaded)
     # A linear spring spends (1 - buried_fraction) of its displacement on the loaded part; a foot
     # standing on a plate under a soft layer spends almost none.
-    if (c.buried_check and pressed and ext >= c.buried_min_extension
+    if (c.buried_check and not jump and pressed and ext >= c.buried_min_extension
             and loaded < _shrunk(c.buried_max_loaded, c.buried_relative, ref.soft_loaded())
             and loaded < 0.15 * ext):
         # Check 3 extended: the foot sank into a soft layer, then stood on something rigid.
@@ -392,11 +413,18 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         return _measurement(sequence, id, reason="non_finite_stiffness", **stats)
     if K <= 0.0:
         return _measurement(sequence, id, reason="negative_stiffness", **stats)
-    gate = "rse" if rse > c.max_rse else "mse" if mse > c.max_mse else ""
     rho = min(float(t_k[sequence.leg]) / K, 1.0)
+    if jump:
+        # A step in the ramp is a glitch on soft ground, but on a foot that meets something hard
+        # part-way (soft layer, then a buried plate) it is the object itself: kept when the ramp
+        # is at least kink_ratio x as stiff as the leg's reference (rho <= 1 / kink_ratio).
+        if K >= c.kink_ratio * float(t_k[sequence.leg]):
+            return _measurement(sequence, id, rho=rho, fit="kinked", **stats)
+        return _measurement(sequence, id, reason="discontinuity", **stats)
+    gate = "rse" if rse > c.max_rse else "mse" if mse > c.max_mse else ""
     if gate and c.stiff_ratio > 0 and K >= c.stiff_ratio * float(t_k[sequence.leg]):
         # Far stiffer than the reference: the fit is poor (a kinked ramp: soft layer, then
-        # something hard), but no fit error turns K >= 3 t_k into "as soft as the mattress".
+        # something hard), but no fit error turns K >= 2 t_k into "as soft as the mattress".
         return _measurement(sequence, id, rho=rho, fit="stiff", **stats)
     if gate:
         return _measurement(sequence, id, reason=gate, **stats)

@@ -84,7 +84,7 @@ class PlannerConfig:
     nodes: int = field(3, max=100)             # intermediate nodes optimised per local path
     sigma0: float = field(0.3, rule="positive")              # initial CMA-ES step, in units of B/2
     penalty_weight: float = field(20.0, rule="non-negative")     # w_p of the budget penalty
-    lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 (stance radius + max detour)
+    lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 stance radii (lanes())
     coverage_spacing: float = field(0.5, rule="positive")    # lane spacing of the thesis' predetermined lawnmower [m]
     body_margin: float = field(0.6, rule="non-negative")         # nodes stay this far inside the arena (feet inside) [m]
     # Total distance to walk [m]. 0: a run sets it from planner.budget_fraction of the arena's
@@ -110,11 +110,14 @@ class PlannerConfig:
         return self
 
     def lanes(self, stance_radius: float = d.NOMINAL_STANCE_RADIUS) -> float:
-        """P_g lane spacing: explicit, or two swath half-widths (feet + largest local detour)."""
+        """P_g lane spacing: explicit, or two stance radii, so the feet of neighbouring lanes
+        meet even where the local paths do not detour. (It was two swath half-widths, feet plus
+        the largest local detour, 2.37 m: the planners then ended P_g at 0.5-0.8 of the arena's
+        lawnmower length and, in the measurement model, found every plate on 6 of 8 random
+        physics arenas whatever the budget; at 1.1 m, on 8 of 8 by 0.875 of it. docs/unseen-terrain.md.)"""
         if self.lane_spacing > 0:
             return self.lane_spacing
-        detour = math.sqrt(max((self.budget / 2) ** 2 - (self.horizon / 2) ** 2, 0.0))
-        return 2.0 * (stance_radius + detour)
+        return 2.0 * stance_radius
 
 
 # ------------------------------------------------------------------------- paths and penalty

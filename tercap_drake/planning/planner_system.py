@@ -53,7 +53,10 @@ from tercap_drake.planning.planner_worker import CoreSpec, Replanner
 @dataclasses.dataclass
 class PlannerSystemConfig:
     """Planner stage: which planner, its settings, and the system's timing."""
-    kind: str = "adaptive"         # cmaes | cmaes_value_weighted (alias adaptive: the main job's) | greedy | random | lawnmower | waypoints
+    # cmaes (the thesis' planner, eq. 12: the main job's) | cmaes_value_weighted (alias adaptive)
+    # | greedy | random | lawnmower | waypoints. cmaes since issue 20: on unseen arenas the
+    # value-weighted objective spent the budget around the (visible) planks.
+    kind: str = "cmaes"
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     rate_hz: float = field(10.0, rule="positive", max=MAX_RATE_HZ)          # update rate (distance bookkeeping, consumption check)
     end_tolerance: float = field(0.25, rule="positive")    # [m] last node this close: plan the next path (> one step)
@@ -65,8 +68,8 @@ class PlannerSystemConfig:
     worker: str = "process"
     # The distance budget when planner.distance_budget is 0 (the default): this fraction of the
     # length of the arena's full predetermined lawnmower (coverage_spacing lanes), so an arena of
-    # any size is covered about as well (15.3 m on the 4.6 m built-in arenas). docs/unseen-terrain.md.
-    budget_fraction: float = field(0.5, rule="non-negative", max=100.0)
+    # any size is covered about as well (27.5 m on the 4.6 m built-in arenas). docs/unseen-terrain.md.
+    budget_fraction: float = field(0.9, rule="non-negative", max=100.0)
 
 
 class _CoreHolder(Shared):
