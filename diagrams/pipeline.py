@@ -112,11 +112,13 @@ class Pipeline:
 
     # The hooks below let the run recorders treat every pipeline the same.
     def start_recording(self, live: bool = False) -> None:
-        """Start the Meshcat recording (robot, contact forces, markers) and key the map into it
-        from now on, starting with the current one. ``live``: also send every frame to the
-        viewers as it is made (without it, a viewer sees the first frame only)."""
+        """Start the Meshcat recording (robot, contact forces, markers) at :data:`REPLAY_FPS` and
+        key the map into it from now on, starting with the current one. ``live``: also send every
+        frame to the viewers as it is made (without it, a viewer sees the first frame only)."""
         if self.visualizer is not None:
-            self.visualizer.StartRecording(set_transforms_while_recording=live)
+            # (the visualiser's own StartRecording would record at its publish rate, 32 Hz: twice
+            # the frames, twice the page, for a motion three.js interpolates between frames anyway)
+            self.meshcat.StartRecording(REPLAY_FPS, live)
             self._record_map(force=True)
 
     def _record_map(self, force: bool) -> None:
@@ -127,19 +129,33 @@ class Pipeline:
 
     def save_replay(self, path, legend_html: str = ""):
         """Stop recording and write Meshcat's self-contained HTML replay (None without one); the
-        map at the end is keyed into it first, ``legend_html`` goes at the end of the page's body."""
+        map at the end is keyed into it first, ``legend_html`` goes at the end of the page's body.
+        The live map layer, hidden throughout the replay (its keyed versions show the map), is
+        left out of the page (3 MB on a 4.6 m arena) and drawn again for live viewers."""
         import pathlib
         if self.visualizer is None:
             return None
         self._record_map(force=True)
-        self.visualizer.StopRecording()
-        self.visualizer.PublishRecording()
+        self.meshcat.StopRecording()
+        self.meshcat.PublishRecording()
         from tercap_drake.runs.records import write_text
+        vis = self.map_visualizer
+        live_layers = [f"{vis.path}/{name}" for name in ("mean", "std")] if vis is not None else []
+        for node in live_layers:
+            self.meshcat.Delete(node)
         html = self.meshcat.StaticHtml()
+        if vis is not None and self.mapper is not None:
+            vis.recording, vis.drawn_version = False, None  # (drawn again as it was, not keyed)
+            vis.ForcedPublish(vis.GetMyContextFromRoot(self.simulator.get_context()))
         if legend_html:
             i = html.rfind("</body>")
             html = html[:i] + legend_html + "\n" + html[i:] if i >= 0 else html + legend_html
         return write_text(pathlib.Path(path), html)
+
+
+#: Frames per second of a replay's recording (robot, contact forces, markers): a swing of 0.75 s
+#: is 12 frames, the footfall markers appear within 1/16 s of their time.
+REPLAY_FPS = 16.0
 
 
 # --------------------------------------------------------------------------- robot block
@@ -323,12 +339,13 @@ def AddFixedPath(pipe: Pipeline, path) -> None:
 
 def AddMapping(pipe: Pipeline, config, grid):
     """The GP stiffness mapper fed by the stiffness extractor (and, with Meshcat, its heat map)."""
-    from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer
+    from tercap_drake.mapping.mapper import GpStiffnessMapper
     b = pipe.builder
     pipe.mapper = b.AddNamedSystem("gp_mapper", GpStiffnessMapper(config, grid))
     b.Connect(pipe.extractor.GetOutputPort("foothold_measurements"), pipe.mapper.GetInputPort("foothold_measurements"))
     if pipe.meshcat is not None:
-        vis = pipe.map_visualizer = b.AddNamedSystem("map_visualizer", StiffnessMapVisualizer(pipe.meshcat))
+        from tercap_drake.runs.meshcat_markers import translucent_map_visualizer
+        vis = pipe.map_visualizer = b.AddNamedSystem("map_visualizer", translucent_map_visualizer(pipe.meshcat))
         b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), vis.GetInputPort("stiffness_map"))
     return pipe.mapper
 

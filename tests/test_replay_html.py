@@ -3,7 +3,8 @@
 A short recorded walk on majority_mattress must give a page whose scene has the robot, the terrain,
 the map (keyed versions that change over the replay, the live layer hidden), a footfall marker
 per measured footfall (hidden before it was measured), the contact force arrows, the planned
-path, the legend and a camera above the arena. Skipped, saying why, where playwright or a
+path, the legend, a translucent map over the arena (planks show through) and a camera that
+sees both map panels whole. Skipped, saying why, where playwright or a
 Chromium is missing (``pip install -e ".[browser]"`` and ``apt-get install chromium``, or
 ``python -m playwright install chromium``).
 """
@@ -69,6 +70,20 @@ SCENE = """() => {
     versions: kids(['stiffness_map', 'replay']).map(v => [v, vis(['stiffness_map', 'replay', v]),
                meshes(node(['stiffness_map', 'replay', v, 'mean']))]),
     live_map: vis(['stiffness_map', 'mean']),
+    live_map_meshes: meshes(node(['stiffness_map', 'mean'])) + meshes(node(['stiffness_map', 'std'])),
+    opacity: kids(['stiffness_map', 'replay']).map(v => ['mean', 'std'].map(layer => {
+               const ops = []; const n = node(['stiffness_map', 'replay', v, layer]);
+               if (n) n.object.traverse(o => { if (o.isMesh) ops.push(o.material.opacity); }); return Math.max(...ops); })),
+    panels: (() => {  // the last map version's two panels, their corners in normalised device coordinates
+      const vs = kids(['stiffness_map', 'replay']); const V = viewer.camera.position.constructor;
+      viewer.camera.updateMatrixWorld();
+      return ['mean', 'std'].map(layer => { const n = node(['stiffness_map', 'replay', vs[vs.length - 1], layer]);
+        const out = []; n.object.updateMatrixWorld(true);
+        n.object.traverse(o => { if (!o.isMesh) return; o.geometry.computeBoundingBox(); const b = o.geometry.boundingBox;
+          for (const x of [b.min.x, b.max.x]) for (const y of [b.min.y, b.max.y]) for (const z of [b.min.z, b.max.z]) {
+            const q = new V(x, y, z).applyMatrix4(o.matrixWorld).project(viewer.camera); out.push([q.x, q.y, q.z]); } });
+        return out; }); })(),
+    legend_bottom_ndc: 1 - 2 * document.getElementById('tercap-legend').getBoundingClientRect().bottom / window.innerHeight,
     footfalls: footfalls.length,
     footfalls_visible: footfalls.filter(([leg, id]) => vis(['footfalls', leg, id])).length,
     arrows: kids(['contact_forces']).length,
@@ -93,20 +108,26 @@ def test_replay_html_shows_robot_map_footfalls_forces_and_paths_as_the_run_went(
     page.wait_for_function("() => typeof viewer !== 'undefined' && viewer.animator && viewer.animator.duration > 0",
                            timeout=120_000)
     start, end = _scene_at(page, 0.0), None
+    mid = _scene_at(page, 0.5 * start["duration"])
     end = _scene_at(page, start["duration"])
-    info = json.dumps({"start": start, "end": end})
+    info = json.dumps({"start": start, "mid": mid, "end": end})
     assert start["robot"] > 0 and start["terrain"] >= 5, info        # the Daisy and the arena's pieces
     assert start["footfalls"] == len(rows), info                     # one marker per footfalls.csv row
     assert start["footfalls_visible"] == 0 and end["footfalls_visible"] == len(rows), info
-    assert start["live_map"] is False, info                          # the final map is not shown from frame 0
+    assert 0 < mid["footfalls_visible"] < len(rows), info             # each from when it was measured
+    assert not start["live_map"] and start["live_map_meshes"] == 0, info  # the final map is not shown from frame 0
     versions = [v for v, _, _ in start["versions"]]
     assert len(versions) >= 2 and all(n >= 1 for _, _, n in start["versions"]), info  # each a coloured mesh
     shown_start = [v for v, shown, _ in start["versions"] if shown]
     shown_end = [v for v, shown, _ in end["versions"] if shown]
     assert shown_start == ["v0"] and shown_end == [versions[-1]] != shown_start, info  # the map changes
     assert start["arrows"] == 6 and start["paths"] == ["path1"] and start["legend"], info
+    assert all(mean < 1.0 and std == 1.0 for mean, std in start["opacity"]), info  # planks show through the mean
     x, y_up, z = start["camera_three"]                               # three.js is y-up: Drake z = y_up
-    assert y_up > 3.0 and 1.5 < x < 3.1 and z > 0.0, info            # above the arena, from its near side
+    assert y_up > 3.0 and z > 0.0, info                              # above the arena, from its near side
+    for corners in end["panels"]:                                    # mean and std panels in full view,
+        assert corners and all(-1 < cx < 1 and -1 < cy < end["legend_bottom_ndc"] and -1 < cz < 1
+                               for cx, cy, cz in corners), info      # below the legend
     page.close()
 
 

@@ -84,12 +84,50 @@ class PathMarkers:
         return True
 
 
-def frame_arena(meshcat, scenario) -> None:
-    """The default camera: above the arena's near (low y) side, looking down at about 55 deg onto
-    its centre, far enough to see all of it."""
+def std_panel_offset(scenario) -> float:
+    """How far (m, in x) the map's standard-deviation panel is drawn beside the arena: one map
+    width plus 0.3 m, ``mapping.mapper.draw_stiffness_map``'s default (its cells are
+    ``arena.resolution`` wide)."""
+    W, _ = scenario.arena.size
+    return W + scenario.arena.resolution + 0.3
+
+
+def frame_arena(meshcat, scenario, std_panel: bool = True) -> None:
+    """The default camera: above the near (low y) side of the arena, or of the arena and the map's
+    standard-deviation panel beside it (``std_panel``), looking down at about 50 deg onto their
+    centre, far enough to see all of it in a landscape window (checked in a 1000 x 700 one)."""
     W, H = scenario.arena.size
-    size = max(W, H)
-    meshcat.SetCameraPose([W / 2, H / 2 - 0.75 * size, 1.0 * size], [W / 2, H / 2, 0.0])
+    width = W + std_panel_offset(scenario) if std_panel else W
+    size = max(0.52 * width, H)  # (Meshcat's camera: 75 deg vertical field of view)
+    meshcat.SetCameraPose([width / 2, H / 2 - 0.8 * size, 0.95 * size], [width / 2, H / 2, 0.0])
+
+
+#: Opacity of the map's mean layer in Meshcat: it lies over the arena, whose planks and other
+#: rigid patches must show through it.
+MAP_MEAN_OPACITY = 0.55
+
+
+def translucent_map_visualizer(meshcat, opacity: float = MAP_MEAN_OPACITY, **kw):
+    """A ``mapping.mapper.StiffnessMapVisualizer`` whose mean layer (live and every version keyed
+    into a recording) is drawn with ``opacity`` (Meshcat's ``opacity`` property, set after each
+    mesh is made: a new mesh is opaque), so the arena under it stays visible; the standard-
+    deviation panel beside the arena stays opaque."""
+    from tercap_drake.mapping.mapper import StiffnessMapVisualizer
+
+    class TranslucentMapVisualizer(StiffnessMapVisualizer):
+        def _publish(self, context):
+            drawn = self.draw_count
+            super()._publish(context)
+            if self.draw_count != drawn:
+                meshcat.SetProperty(f"{self.path}/mean", "opacity", opacity)
+
+        def record(self, smap, t, force=False):
+            keyed = super().record(smap, t, force)
+            if keyed:
+                meshcat.SetProperty(f"{self.path}/replay/v{len(self.recorded) - 1}/mean", "opacity", opacity)
+            return keyed
+
+    return TranslucentMapVisualizer(meshcat, **kw)
 
 
 def _gradient(colors) -> str:
@@ -120,7 +158,7 @@ def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None)
         f"{swatch(rho_color(0.0))}rigid (\u03c1 = 0)",
         bar.format(lo="stiffer", g=_gradient(rho), hi="as soft as the mattress (\u03c1 = 1)"),
         f"{swatch(rho_color(np.nan))}rejected",
-        "<b>Map</b> (under the robot: mean \u03c1; beside it: standard deviation)",
+        "<b>Map</b> (over the arena, translucent: mean \u03c1; beside it: standard deviation)",
         bar.format(lo="mean 0 rigid", g=_gradient(viridis), hi="1 soft"),
         bar.format(lo="std 0", g=_gradient(magma), hi=f"{std_max:g} (unknown)"),
         "<b>Lines</b>: planned paths, one colour each, from when they arrive",

@@ -244,7 +244,7 @@ class Run:
         if meshcat is not None and pipe.visualizer is not None:
             from tercap_drake.runs import meshcat_markers as mm
             if spec.scenario is not None:
-                mm.frame_arena(meshcat, spec.scenario)
+                mm.frame_arena(meshcat, spec.scenario, std_panel=pipe.map_visualizer is not None)
             if self.footfall_log is not None:
                 self.markers = mm.FootfallMarkers(meshcat, pipe.visualizer)
                 self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
