@@ -3,7 +3,7 @@
 A short recorded walk on majority_mattress must give a page whose scene has the robot, the terrain,
 the map (keyed versions that change over the replay, the live layer hidden), a footfall marker
 per measured footfall (hidden before it was measured), the contact force arrows, the planned
-path, the legend, a translucent map over the arena (planks show through) and a camera that
+path, the legend, a translucent map over the arena (the planks show through it, and are framed) and a camera that
 sees both map panels whole. Skipped, saying why, where playwright or a
 Chromium is missing (``pip install -e ".[browser]"`` and ``apt-get install chromium``, or
 ``python -m playwright install chromium``).
@@ -87,6 +87,7 @@ SCENE = """() => {
     footfalls: footfalls.length,
     footfalls_visible: footfalls.filter(([leg, id]) => vis(['footfalls', leg, id])).length,
     arrows: kids(['contact_forces']).length,
+    patch_outlines: kids(['rigid_patches']).length,
     paths: kids(['planned_paths']),
     legend: !!document.getElementById('tercap-legend'),
     camera_three: [cam.x, cam.y, cam.z],
@@ -121,6 +122,7 @@ def test_replay_html_shows_robot_map_footfalls_forces_and_paths_as_the_run_went(
     shown_start = [v for v, shown, _ in start["versions"] if shown]
     shown_end = [v for v, shown, _ in end["versions"] if shown]
     assert shown_start == ["v0"] and shown_end == [versions[-1]] != shown_start, info  # the map changes
+    assert start["patch_outlines"] == 2, info                        # the two planks framed above the map
     assert start["arrows"] == 6 and start["paths"] == ["path1"] and start["legend"], info
     assert all(mean < 1.0 and std == 1.0 for mean, std in start["opacity"]), info  # planks show through the mean
     x, y_up, z = start["camera_three"]                               # three.js is y-up: Drake z = y_up

@@ -84,22 +84,52 @@ class PathMarkers:
         return True
 
 
-def std_panel_offset(scenario) -> float:
-    """How far (m, in x) the map's standard-deviation panel is drawn beside the arena: one map
-    width plus 0.3 m, ``mapping.mapper.draw_stiffness_map``'s default (its cells are
-    ``arena.resolution`` wide)."""
-    W, _ = scenario.arena.size
-    return W + scenario.arena.resolution + 0.3
+def map_panels_x(scenario, std_panel: bool = True) -> tuple[float, float]:
+    """The x range (m) the map covers in Meshcat: its mean layer over the arena's map grid (the
+    arena and its margin) and, with ``std_panel``, the standard-deviation panel beside it, shifted
+    as ``mapping.mapper.draw_stiffness_map`` does by default (one map width plus 0.3 m)."""
+    from tercap_drake.robot.scenario import map_grid
+    x = np.asarray(map_grid(scenario).x)
+    res = x[1] - x[0]
+    offset = (x[-1] - x[0]) + 2 * res + 0.3 if std_panel else 0.0
+    return float(x[0] - res / 2), float(x[-1] + res / 2 + offset)
 
 
 def frame_arena(meshcat, scenario, std_panel: bool = True) -> None:
     """The default camera: above the near (low y) side of the arena, or of the arena and the map's
     standard-deviation panel beside it (``std_panel``), looking down at about 50 deg onto their
     centre, far enough to see all of it in a landscape window (checked in a 1000 x 700 one)."""
-    W, H = scenario.arena.size
-    width = W + std_panel_offset(scenario) if std_panel else W
+    _, H = scenario.arena.size
+    x0, x1 = map_panels_x(scenario, std_panel)
+    width, xc = x1 - x0, 0.5 * (x0 + x1)
     size = max(0.52 * width, H)  # (Meshcat's camera: 75 deg vertical field of view)
-    meshcat.SetCameraPose([width / 2, H / 2 - 0.8 * size, 0.95 * size], [width / 2, H / 2, 0.0])
+    meshcat.SetCameraPose([xc, H / 2 - 0.8 * size, 0.95 * size], [xc, H / 2, 0.0])
+
+
+#: Rigid surface patches (planks) are outlined in this colour above the map layer.
+PATCH_OUTLINE = (0.40, 0.24, 0.08)
+
+
+def outline_rigid_patches(meshcat, scenario, prefix: str = "/rigid_patches", width: float = 0.03,
+                          z: float = 0.008) -> int:
+    """A dark brown frame (four flat bars ``width`` wide, at height ``z``: above the map's mean
+    layer, below the footfall markers) around each rigid surface patch of ``scenario`` (its
+    planks), so they stay visible under the map whatever its colour there. Returns how many."""
+    table = scenario.material_table()
+    n = 0
+    for i, patch in enumerate(scenario.patches):
+        mat = table.get(patch.material)
+        if mat is None or not mat.rigid:
+            continue
+        (cx, cy), (sx, sy) = patch.center, patch.size
+        bars = {"s": (cx, cy - sy / 2, sx + width, width), "n": (cx, cy + sy / 2, sx + width, width),
+                "w": (cx - sx / 2, cy, width, sy + width), "e": (cx + sx / 2, cy, width, sy + width)}
+        for side, (x, y, bx, by) in bars.items():
+            node = f"{prefix}/{patch.material}{i}/{side}"
+            meshcat.SetObject(node, Box(bx, by, 0.004), Rgba(*PATCH_OUTLINE, 1.0))
+            meshcat.SetTransform(node, RigidTransform([x, y, z]))
+        n += 1
+    return n
 
 
 #: Opacity of the map's mean layer in Meshcat: it lies over the arena, whose planks and other
@@ -158,9 +188,10 @@ def replay_legend_html(std_max: float = 1.0, contact_scale: float | None = None)
         f"{swatch(rho_color(0.0))}rigid (\u03c1 = 0)",
         bar.format(lo="stiffer", g=_gradient(rho), hi="as soft as the mattress (\u03c1 = 1)"),
         f"{swatch(rho_color(np.nan))}rejected",
-        "<b>Map</b> (over the arena, translucent: mean \u03c1; beside it: standard deviation)",
+        "<b>Map</b> (mean \u03c1 over the arena, see-through; std beside it)",
         bar.format(lo="mean 0 rigid", g=_gradient(viridis), hi="1 soft"),
         bar.format(lo="std 0", g=_gradient(magma), hi=f"{std_max:g} (unknown)"),
+        f"{swatch(PATCH_OUTLINE)}<b>Brown frames</b>: planks (rigid surface patches)",
         "<b>Lines</b>: planned paths, one colour each, from when they arrive",
     ]
     if contact_scale:

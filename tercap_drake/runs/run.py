@@ -245,6 +245,7 @@ class Run:
             from tercap_drake.runs import meshcat_markers as mm
             if spec.scenario is not None:
                 mm.frame_arena(meshcat, spec.scenario, std_panel=pipe.map_visualizer is not None)
+                mm.outline_rigid_patches(meshcat, spec.scenario)
             if self.footfall_log is not None:
                 self.markers = mm.FootfallMarkers(meshcat, pipe.visualizer)
                 self.footfall_log.on_measurement.append(lambda m: self.markers.add(m, self.time))
