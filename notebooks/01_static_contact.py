@@ -47,6 +47,7 @@ from tercap_drake.robot import daisy
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import RunConfig
 from tercap_drake.runs import notebooks as nb
+from tercap_drake.runs.plots import words
 from tercap_drake.runs.static_contact import THESIS_TABLES, StaticContactConfig, format_table, run_static_contact
 
 SHORT = nb.start()
@@ -68,7 +69,8 @@ for name in ("flat_floor", "mattress"):
 # One panel per posture on the floor. Grey bars are the thesis' measurements on the real Daisy.
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=True)
+POSTURES = {"all_legs": "All legs down", "tripod0_raised": "Tripod 0 raised", "tripod1_raised": "Tripod 1 raised"}
+fig, axes = plt.subplots(1, 3, figsize=(15, 4.4), sharey=True, layout="constrained")
 m = results["flat_floor"]
 legs = np.arange(daisy.NUM_LEGS)
 for ax, case in zip(axes, m["cases"]):
@@ -76,13 +78,13 @@ for ax, case in zip(axes, m["cases"]):
     ax.bar(legs, case["grf_contact_z"], 0.27, label="Drake contact results (truth)")
     ax.bar(legs + 0.27, THESIS_TABLES[case["name"]], 0.27, label="thesis, real Daisy", color="0.6")
     ax.axhline(0, color="k", lw=0.5)
-    ax.set_title(f"{case['name']}: stance legs {case['stance_legs']}")
+    ax.set_title(f"{POSTURES.get(case['name'], words(case['name']))}: stance legs {', '.join(map(str, case['stance_legs']))}")
     ax.set_xlabel("leg")
     ax.set_xticks(legs)
     ax.grid(axis="y", alpha=0.3)
 axes[0].set_ylabel("vertical GRF in B [N]")
 axes[0].legend(fontsize=8, loc="upper left")
-fig.suptitle("Static contact on flat_floor (thesis Tables 1-3)")
+fig.suptitle("Static contact on the flat floor (thesis Tables 1-3)")
 nb.show(fig, "01_static_contact")
 
 # %% [markdown]

@@ -45,6 +45,7 @@ from tercap_drake.locomotion import paths
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import RunConfig
 from tercap_drake.runs import notebooks as nb
+from tercap_drake.runs.plots import words
 from tercap_drake.runs.walking import estimate_duration
 
 SHORT = nb.start()
@@ -102,7 +103,7 @@ for col, (name, A) in enumerate(traces.items()):
         ax.plot(A["t"], scale * A[key][:, LEG], "k", lw=1)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0, col].set_title(f"{name}: leg {LEG} (front right)")
+    axes[0, col].set_title(f"{words(name).capitalize()}: leg {LEG} (front right)")
     axes[1, col].set_xlabel("time [s]")
 nb.phase_legend(axes[0, 0], fontsize=8, loc="upper right")
 nb.show(fig, "02_dynamic_contact")
@@ -133,12 +134,12 @@ for name, color in (("flat_floor", "tab:blue"), ("foam", "tab:red")):
     k = (A["t"] >= s["t0"]) & (A["t"] <= s["t1"])
     t = A["t"][k] - s["t0"]
     z0 = A["z"][k][0, LEG]
-    axes[0].plot(t, A["fz"][k][:, LEG], color=color, label=name)
-    axes[1].plot(t, 1000 * (z0 - A["z"][k][:, LEG]), color=color, label=name)
+    axes[0].plot(t, A["fz"][k][:, LEG], color=color, label=words(name))
+    axes[1].plot(t, 1000 * (z0 - A["z"][k][:, LEG]), color=color, label=words(name))
     lnd = A["phase"][k][:, LEG] == 0
     axes[2].plot(1000 * (z0 - A["z"][k][:, LEG]), A["fz"][k][:, LEG], ".", ms=2, color=color, alpha=0.3)
     axes[2].plot(1000 * (z0 - A["z"][k][lnd, LEG]), A["fz"][k][lnd, LEG], ".", ms=4, color=color,
-                 label=f"{name} (LND samples bold)")
+                 label=f"{words(name)} (LND samples bold)")
     for ax in axes[:2]:
         for t0, t1, p in nb.phase_spans(t, A["phase"][k][:, LEG]):
             ax.axvline(t0, color=color, lw=0.6, ls=":")

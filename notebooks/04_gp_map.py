@@ -45,6 +45,7 @@ from tercap_drake.mapping.gp_map import GpMapConfig
 from tercap_drake.mapping.map_scoring import lawnmower_observations
 from tercap_drake.robot import scenario as scn
 from tercap_drake.runs import notebooks as nb
+from tercap_drake.runs.plots import words
 
 SHORT = nb.start()
 gp = GpMapConfig()
@@ -80,12 +81,12 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 fig, axes = plt.subplots(2, 3, figsize=(16, 10.4), layout="constrained")
 for row, (name, w) in zip(axes, walks.items()):
-    images = nb.draw_map_row(row, w["smap"], scn.ground_truth(w["sc"]).rho, w["rows"], label=name)
+    images = nb.draw_map_row(row, w["smap"], scn.ground_truth(w["sc"]).rho, w["rows"], label=words(name))
     for b in w["sc"].buried:
         row[0].add_patch(Rectangle((b.center[0] - b.size[0] / 2, b.center[1] - b.size[1] / 2), b.size[0], b.size[1],
                                    fill=False, edgecolor="red", ls="--", lw=1.2))
     s = w["score"]
-    row[1].set_title(f"{name}: predicted mean (IoU {s['iou_stiff']:.2f})", fontsize=10)
+    row[1].set_title(f"{words(name)}: predicted mean (IoU {s['iou_stiff']:.2f})", fontsize=10)
 fig.colorbar(images[1], ax=axes[:, :2], shrink=0.6, label="rho (0 stiff, 1 soft)")
 fig.colorbar(images[2], ax=axes[:, 2], shrink=0.6, label="std [score units]")
 fig.suptitle("GP stiffness maps after the 0.5 m lawnmower walks (thesis 6.3)")
@@ -163,7 +164,7 @@ for ax, (name, c) in zip(axes, coverage.items()):
     ax.axhline(0.8, color="r", lw=0.8, ls=":", label="target IoU 0.8")
     ax.invert_xaxis()
     ax.set_xlabel("lane spacing [m]")
-    ax.set_title(name)
+    ax.set_title(f"{words(name).capitalize()} arena")
     ax.grid(alpha=0.3)
 axes[0].set_ylabel("IoU of the stiff cells (walked area)")
 axes[1].legend(fontsize=8, loc="lower right")

@@ -53,6 +53,8 @@ from tercap_drake.planning.planner import KinematicGait, LocalPlanner, PlannerCo
 from tercap_drake.robot import scenario as scn
 from tercap_drake.run_config import RunConfig
 from tercap_drake.runs import notebooks as nb
+from tercap_drake.runs.exploration import score_words
+from tercap_drake.runs.plots import PLANNER_WORDS, planner_words, words
 
 SHORT = nb.start()
 pc = PlannerConfig()
@@ -97,8 +99,8 @@ for ax, (title, paths_) in zip(axes, ((f"candidates at iteration {gen20[0]}", ge
     ax.set_title(title)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-axes[0].legend(fontsize=8, loc="lower left")
 fig.colorbar(im, ax=axes, fraction=0.03, label="map std (score units)")
+fig.legend(*axes[0].get_legend_handles_labels(), fontsize=9, loc="outside lower center", ncols=3)  # (off the maps)
 fig.suptitle("CMA-ES local paths over the map's uncertainty (thesis Fig 32)")
 nb.show(fig, "05_cmaes_candidates")
 
@@ -137,8 +139,8 @@ for o in ex["objects"]:
                      ha="center", va="center", fontsize=9, weight="bold")
 fig.colorbar(images[1], ax=axes[:2], shrink=0.8, label="rho (0 stiff, 1 soft)")
 fig.colorbar(images[2], ax=axes[2], shrink=0.8, label="std [score units]")
-fig.suptitle(f"tercap explore on majority_mattress ({ex['planner']}, {ex['distance_walked_m']:.1f} m walked): "
-             f"recall {ex['recall']:.2f}, IoU {ex['iou_stiff']:.2f}, false-positive blobs {ex['false_positive_blobs']}")
+fig.suptitle(f"Exploration of the {words(sc.name)} arena by {planner_words(ex['planner'])} "
+             f"({ex['distance_walked_m']:.1f} m walked): {score_words(ex)}, false-positive blobs {ex['false_positive_blobs']}")
 nb.show(fig, "05_explore_map")
 
 # %% [markdown]
@@ -180,7 +182,7 @@ fig, ax = plt.subplots(figsize=(7.5, 4.6))
 x = (np.arange(CHECKPOINTS) + 1) / CHECKPOINTS
 for p in PLANNERS:
     R = np.array([[row["recall"] for row in rs] for rs in runs[p]])
-    ax.plot(x, np.median(R, axis=0), "-o", label=p)
+    ax.plot(x, np.median(R, axis=0), "-o", label=PLANNER_WORDS.get(p, words(p)))
     ax.fill_between(x, np.percentile(R, 25, axis=0), np.percentile(R, 75, axis=0), alpha=0.15)
 ax.set_xlabel(f"distance walked / budget (budget = {FRACTION:.0%} of the full lawnmower)")
 ax.set_ylabel("recall of the buried plates (median, IQR)")
