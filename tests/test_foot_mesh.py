@@ -65,9 +65,15 @@ def test_rigid_ground_meets_the_model_sphere_only(material):
 
 
 def test_a_plate_under_the_mattress_stops_the_mesh_foot():
+    # Without the cover the foot stops on the plate itself; with it (the default), in the 2 cm
+    # layer over the plate (docs/terrain-physics.md): the coarse mesh within 0.3 mm of the fine
+    # sphere either way (measured 13.35 mm against 13.59 mm with the cover).
+    mesh = foot_sinkage("mattress", foot_geometry="mesh", buried_depth=0.02, buried_cover=False).sinkage_m
+    fine = foot_sinkage("mattress", foot_geometry="primitive", buried_depth=0.02, buried_cover=False).sinkage_m
+    assert mesh == pytest.approx(fine, abs=2e-4)
     mesh = foot_sinkage("mattress", foot_geometry="mesh", buried_depth=0.02).sinkage_m
     fine = foot_sinkage("mattress", foot_geometry="primitive", buried_depth=0.02).sinkage_m
-    assert mesh == pytest.approx(fine, abs=2e-4)
+    assert mesh == pytest.approx(fine, abs=3e-4) and mesh < 0.016
 
 
 def test_simulated_daisy_has_soft_feet_filtered_by_material():
