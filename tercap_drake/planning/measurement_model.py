@@ -214,14 +214,15 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
                           planner_cfg: PlannerConfig | None = None,
                           mm_cfg: MeasurementModelConfig | None = None,
                           gp_cfg: GpMapConfig | None = None, gait: GaitConfig | None = None,
-                          checkpoints: int = 10, waypoints=None) -> dict:
+                          checkpoints: int = 10, waypoints=None, scores=None) -> dict:
     """Closed loop planner -> footholds -> GP map -> planner until the planner stops.
 
     ``seed`` seeds both the measurement noise and CMA-ES (replan k uses seed + k), so every
     planner sees the same noise stream on the same arena. The map is scored (whole arena) each
     time the distance walked crosses ``k budget_m / checkpoints`` and at the end. Returns
     ``{"rows": [...], "walked_m", "footholds", "replans", "wall_s", "map": StiffnessMap}``;
-    each row has ``checkpoint_m, distance_m, recall, rmse, iou_stiff, false_positive_blobs``.
+    each row has ``checkpoint_m, distance_m, recall, rmse, iou_stiff, false_positive_blobs``
+    (and what ``scores(mean, std, truth) -> dict`` adds, when given: ``tercap sweep``'s metrics).
     Also ``footfalls`` (one dict per foothold measured: time, leg, sequence, x, y, rho (nan if
     rejected), accepted), ``poses`` (the base poses walked, (N, 3)) and ``time_s`` (the
     kinematic walk's clock at the last foothold) and ``interrupted`` (None, or ``SIGINT`` /
@@ -251,6 +252,8 @@ def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget
         rows.append({"checkpoint_m": mark, "distance_m": dist, "recall": s["recall"], "rmse": s["rmse"],
                      "iou_stiff": s["iou_stiff"], "false_positive_blobs": s["false_positive_blobs"],
                      "footholds": n_fh})
+        if scores is not None:
+            rows[-1].update(scores(mean, std, truth))
 
     snap = gmap.snapshot()
     interrupted = None
