@@ -280,8 +280,8 @@ def test_sweep_summarise_merges_shards_into_the_summary_of_one_sweep(tmp_path, c
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: only with --backend dask"),
-    (["--backend", "ray"], "argument --backend: invalid choice: 'ray'"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: only with --backend dask or ray"),
+    (["--backend", "spark"], "argument --backend: invalid choice: 'spark'"),
 ])
 def test_sweep_backend_flags_are_usage_errors(tmp_path, capsys, argv, message):
     """Exit 2 with one error line (argparse's own errors come after its usage line), nothing run."""
