@@ -177,3 +177,53 @@ def test_physics_sweep_writes_physics_rows(tmp_path, full_length):
     assert s["physics"] is True
     assert {"classification_accuracy", "efsm_complete_fraction", "realtime_factor", "accepted",
             "distance_to_full_recall_m", "rmse", "mean_log_loss"} <= set(s["planners"]["cmaes"])
+
+
+def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, monkeypatch, caplog):
+    """A physics job hands run_explore the study's configuration (--set included) with the
+    job's planner, seed and budget, the planner inline, no replay, its own output folder; a run
+    that fell keeps its rows (every checkpoint, the final map) and is named in a warning.
+    (run_explore replaced by a stand-in: in this process with --workers 1.)"""
+    import types
+
+    from tercap_drake.mapping.gp_map import GpMapConfig, StiffnessGpMap
+    from tercap_drake.runs import exploration
+    seen = []
+
+    def fake_run_explore(sc, config, *, out_dir=None, replay="replay.html", progress=None, **kw):
+        seen.append((sc.name, config, out_dir, replay))
+        smap = StiffnessGpMap(GpMapConfig(), scn.ground_truth(sc).grid).snapshot()
+        rows = [{"accepted": 1, "rho": 0.9, "truth_rigid": False}, {"accepted": 1, "rho": 0.1, "truth_rigid": False},
+                {"accepted": 0, "rho": math.nan, "truth_rigid": False}]
+        m = {"distance_walked_m": 0.4, "paths_planned": 1, "wall_time_s": 2.0, "realtime_factor": 0.5,
+             "efsm_complete_fraction": 0.75, "fell": True, "sim_time_s": 9.0, "error": None, "interrupted": False}
+        return types.SimpleNamespace(metrics=m, stiffness_map=smap, footfalls=rows)
+    monkeypatch.setattr(exploration, "run_explore", fake_run_explore)
+    out = tmp_path / "P"
+    with caplog.at_level("WARNING", logger="tercap.sweep"):
+        assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",
+                     "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
+                     "--out", str(out)]) == 0
+    assert [s[0] for s in seen] == ["physics_5", "physics_5"]
+    for (_, config, out_dir, replay), seed in zip(seen, (1, 2)):
+        assert config.mapping.noise == 0.3 and config.planner.kind == "greedy" and config.planner.planner.seed == seed
+        assert config.planner.worker == "inline" and replay is None
+        assert out_dir == (out / "runs" / f"arena0_greedy_seed{seed}").resolve()
+        assert config.planner.planner.distance_budget == pytest.approx(
+            0.2 * __import__("tercap_drake.planning.measurement_model", fromlist=["x"]).full_lawnmower_length(
+                scn.load_scenario("physics_5")))
+    rows = _rows(out / "sweep.csv")
+    assert len(rows) == 4 and {r["distance_m"] for r in rows} == {"0.4"}
+    assert {(r["accepted"], r["classification_accuracy"], r["efsm_complete_fraction"], r["realtime_factor"])
+            for r in rows} == {("2", "0.5", "0.75", "0.5")}
+    assert "arena 0, greedy, seed 1: the robot fell at t = 9.0 s" in caplog.text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario_files"] == ["physics_5"] and s["physics"] is True and s["set"] == ["mapping.noise=0.3"]
+
+
+def test_physics_with_the_process_planner_worker_is_a_usage_error(tmp_path, capsys):
+    assert main(["sweep", "--physics", "--scenarios", "1", "--set", "planner.worker=process",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "planner.worker process" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    assert main(["sweep", "--scenario-files", "physics_1", "--scenarios", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "--scenarios: not with --scenario-files" in capsys.readouterr().err

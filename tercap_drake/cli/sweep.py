@@ -130,6 +130,11 @@ def run(args) -> int:
     if args.scheduler is not None and args.backend not in ("dask", "ray"):
         raise ConfigError(f"--scheduler {args.scheduler}: only with --backend dask or ray")
     study = _study(args)
+    if study.physics and study.config.planner.worker == "process" and not (args.backend == "loky" and args.workers == 1):
+        # (the spawned planner process of a job inside a loky worker dies at start: it inherits
+        # loky's start method, which plain multiprocessing cannot find; Dask's workers are daemonic)
+        raise ConfigError("planner.worker process: a physics job's planner process cannot start inside the "
+                          "sweep's worker processes; use inline (the sweep's default) or thread, or --workers 1")
     out = common.make_out_dir(args.out)
     if study.physics:
         study.runs_dir = str((out / "runs").resolve())

@@ -9,9 +9,9 @@ Stage: mapping (pure numpy). Every metric is over the arena's cells without the 
 import numpy as np
 
 #: weight of a stiff truth cell (rho 0: a plank or a buried plate) in the weighted RMSE; a soft
-#: cell weighs 1. Stiff cells are about 5-10 % of a random arena, so at 10 they carry about
-#: as much of the weighted mean as the whole mattress: the score of finding and outlining the
-#: objects, where the plain RMSE is mostly the mattress.
+#: cell weighs 1. Stiff cells are 2-7 % of a random arena (median 5 %), so at 10 they carry
+#: about a third of the weighted mean (the plain RMSE: a twentieth): the score of finding and
+#: outlining the objects, where the plain RMSE is mostly the mattress.
 STIFF_WEIGHT = 10.0
 
 #: smallest predictive variance the log loss divides by (a guard against a degenerate map; a

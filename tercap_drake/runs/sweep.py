@@ -20,7 +20,10 @@ import copy
 import dataclasses
 import math
 import pathlib
+import logging
 from typing import NamedTuple
+
+_log = logging.getLogger("tercap.sweep")
 
 #: the columns of sweep.csv (the first fourteen are those of the first version: scripts read them)
 OLD_COLUMNS = ["arena", "planner", "seed", "budget_m", "checkpoint_m", "distance_m", "recall", "rmse",
@@ -209,9 +212,14 @@ def _physics_rows(job: Job, sc, budget: float) -> list[dict]:
     for mark in marks:  # the budget, and any checkpoint the run ended before: the final map
         rows.append(row(mark, float(m["distance_walked_m"]), result.stiffness_map, result.footfalls,
                         float(m.get("efsm_complete_fraction", math.nan))))
+    outcome = None  # (not a column: run_study reports it; the run's metrics.json has the details)
+    if m.get("fell"):
+        outcome = f"the robot fell at t = {m.get('sim_time_s', math.nan):.1f} s"
+    elif m.get("error") or m.get("interrupted"):
+        outcome = m.get("error") or "interrupted"
     for r in rows:
         r.update(replans=int(m["paths_planned"]), wall_s=float(m["wall_time_s"]),
-                 realtime_factor=float(m["realtime_factor"]))
+                 realtime_factor=float(m["realtime_factor"]), outcome=outcome)
     return rows
 
 
@@ -646,6 +654,10 @@ def run_study(study: Study, out: pathlib.Path, *, resume: bool = False, backend:
                 for row in result:
                     csv.write(row)
                 rows.extend(result)
+                if result and result[0].get("outcome"):
+                    r = result[0]
+                    _log.warning("arena %s, %s, seed %s: %s (its rows are what was measured until then)",
+                                 r["arena"], r["planner"], r["seed"], r["outcome"])
                 bar(bar.done + 1)
     finally:
         bar.close()
