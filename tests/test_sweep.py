@@ -219,6 +219,11 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
     assert "arena 0, greedy, seed 1: the robot fell at t = 9.0 s" in caplog.text
     s = json.loads((out / "summary.json").read_text())
     assert s["scenario_files"] == ["physics_5"] and s["physics"] is True and s["set"] == ["mapping.noise=0.3"]
+    # --resume: both runs complete, nothing runs again, nothing is duplicated
+    assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",
+                 "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
+                 "--resume", "--out", str(out)]) == 0
+    assert len(seen) == 2 and _rows(out / "sweep.csv") == rows
 
 
 def test_physics_with_the_process_planner_worker_is_a_usage_error(tmp_path, capsys):
@@ -227,3 +232,20 @@ def test_physics_with_the_process_planner_worker_is_a_usage_error(tmp_path, caps
     assert "planner.worker process" in capsys.readouterr().err and not (tmp_path / "o").exists()
     assert main(["sweep", "--scenario-files", "physics_1", "--scenarios", "1", "--out", str(tmp_path / "o")]) == 2
     assert "--scenarios: not with --scenario-files" in capsys.readouterr().err
+
+
+def test_scenario_files_are_the_arenas(tmp_path, monkeypatch):
+    """--scenario-files: arena i is the i-th scenario (a name or a YAML file, a relative path
+    resolved before the jobs run), in a measurement-model sweep too; the summary lists them."""
+    import shutil
+    shutil.copy(scn.scenario_path("mixed_terrain"), tmp_path / "mine.yaml")
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "--scenario-files", "majority_mattress", "mine.yaml", "--planners", "lawnmower",
+                 "--budget-frac", "0.05", "--checkpoints", "1", "--workers", "1", "--out", "o"]) == 0
+    rows = {int(r["arena"]): r for r in _rows(tmp_path / "o" / "sweep.csv")}
+    assert sorted(rows) == [0, 1]
+    for i, name in enumerate(("majority_mattress", "mixed_terrain")):
+        sc = scn.load_scenario(name)
+        assert int(rows[i]["objects"]) == len(sc.buried)
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["scenario_files"] == ["majority_mattress", "mine.yaml"] and s["physics"] is False

@@ -99,9 +99,13 @@ def _study(args):
                        if v is not None]
         if given_flags:
             raise ConfigError(f"{', '.join(given_flags)}: not with --scenario-files (the arenas are the files)")
+        import pathlib
+
         from tercap_drake.robot.scenario import load_scenario
         for f in files:  # now, not in a worker
             load_scenario(f)
+        # a file by its absolute path: a worker may run in another folder (names stay names)
+        files = tuple(str(pathlib.Path(f).resolve()) if pathlib.Path(f).is_file() else f for f in files)
         arenas = tuple(range(len(files)))
     else:
         n = DEFAULT_SCENARIOS if args.scenarios is None else args.scenarios
@@ -140,7 +144,7 @@ def run(args) -> int:
         study.runs_dir = str((out / "runs").resolve())
     extra = {"physics": study.physics, "config": args.config, "set": list(args.overrides)}
     if study.scenario_files:
-        extra["scenario_files"] = list(study.scenario_files)
+        extra["scenario_files"] = list(args.scenario_files)  # (as given)
     run_study(study, out, resume=args.resume, backend=args.backend, workers=args.workers, scheduler=args.scheduler,
               extra=extra)
     print(f"csv: {out / 'sweep.csv'}\nsummary: {out / 'summary.json'}\nplot: {out / 'recall_vs_distance.png'}")
