@@ -621,7 +621,8 @@ def report(rows: list[dict], out: pathlib.Path, extra: dict) -> dict:
               f"rmse median {e['rmse']['median']:.4f} (mean {e['rmse']['mean']:.4f})  full recall in "
               f"{e['distance_to_full_recall_m']['reached']} runs")
         more = [f"{m} {e[m]['median']:.4g}" for m in (*METRIC_COLUMNS, *PERCEPTION_COLUMNS) if m in e]
-        print(f"  {'':10s} medians: {', '.join(more)}")
+        if more:
+            print(f"  {'':10s} medians: {', '.join(more)}")
     for k, v in summary.get("paired", {}).items():
         lost = v["pairs"] - v["recall_wins"] - v["recall_ties"]
         pv = {m: ("-" if x is None else f"{x:.3g}") for m, x in v["p_value"].items()}
