@@ -2,6 +2,7 @@
 identical footfalls and an identical map (issue: hardware, item 4)."""
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -87,7 +88,10 @@ def accepted_spanning(result, t0, t1, after=0.02):
 
 
 def readings(result):
-    return {(m.leg, m.sequence, m.rho) for m in result.measurements if m.accepted}
+    """Accepted readings as (leg, sequence, what was read): the regressed K, or the kind of
+    call for a rigid one. K, not rho: with the online stiffness scale, rho also depends on the
+    soft readings before it (a run missing a few footfalls scores the rest a little differently)."""
+    return {(m.leg, m.sequence, m.K if math.isfinite(m.K) else m.fit) for m in result.measurements if m.accepted}
 
 
 def test_an_out_of_order_log_is_refused_naming_the_line_and_repair_skips(walk_log, tmp_path, capsys):
