@@ -35,7 +35,7 @@ HELP = {
     "walk": "walk a path with the tripod gait and measure the footfalls",
     "calibrate": "rebuild the per-leg stiffness scale t_k on the reference material (thesis 5.4.4)",
     "explore": "the main job: closed-loop exploration with the GP map and the CMA-ES planner",
-    "sweep": "planner study over many random arenas with the fast measurement model",
+    "sweep": "planner study over many random arenas (measurement model, or physics with --physics)",
     "fit-kernel": "fit GP length scale and noise on a recorded footfalls.csv",
     "replay": "feed a recorded log through the perception and mapping stages offline",
     "hardware": "run the pipeline on a HEBI Daisy (or hebi-py's imitation group)",
