@@ -9,9 +9,11 @@ would (``tercap explore --scenario physics_SEED --out DIR/physics_SEED``, in its
 ``--jobs`` at a time) and its metrics.json is read back.
 
 Prints one JSON object: per arena its layout (layer, majority, plate depths), recall,
-false-positive blobs, IoU (``iou_stiff``: cells within 0.3 m of a footfall;
+false-positive blobs (and ``false_positive_blobs_strict``, which also counts blobs explained
+only by the rigid floor around the arena), IoU (``iou_stiff``: cells within 0.3 m of a footfall;
 ``iou_stiff_walked``: cells whose map std fell below 0.8 of the prior's), distance walked and
-realtime factor; then ``summary`` against the issue's targets. ``--table F`` also writes the
+realtime factor (the map scores recomputed from each run's map.npz and footfalls.csv with the
+current scoring); then ``summary`` against the issue's targets. ``--table F`` also writes the
 Markdown table that docs/unseen-terrain.md shows. ``--resume`` keeps arenas whose metrics.json
 is already in DIR.
 
@@ -47,18 +49,37 @@ def run_arena(seed: int, out_dir: pathlib.Path, extra: list[str], resume: bool) 
         if done.returncode not in (0,) and not metrics.is_file():
             return {"seed": seed, "scenario": sc.name, "error": (done.stderr or done.stdout).strip()[-500:]}
     m = json.loads(metrics.read_text())
+    m.update(rescore(sc, out))
     return {
         "seed": seed, "scenario": sc.name, "size_m": sc.arena.size, "layer_m": sc.layer_thickness,
         "majority": sc.default_material, "planks": sum(p.material == "plank" for p in sc.patches),
         "plate_depths_m": [b.depth for b in sc.buried],
         "plates_under": [_material_at(sc, b.center) for b in sc.buried],
         "recall": m["recall"], "objects_found": sum(o["found"] for o in m["objects"]), "objects": len(m["objects"]),
-        "false_positive_blobs": m["false_positive_blobs"], "iou_stiff": m["iou_stiff"],
+        "false_positive_blobs": m["false_positive_blobs"],
+        "false_positive_blobs_strict": m.get("false_positive_blobs_strict"), "iou_stiff": m["iou_stiff"],
         "iou_stiff_walked": m.get("iou_stiff_walked"), "rmse": m.get("rmse"),
         "distance_walked_m": m["distance_walked_m"], "distance_budget_m": m["distance_budget_m"],
         "footfalls": m["footfalls"], "accepted": m["accepted"], "realtime_factor": m["realtime_factor"],
         "fell": m.get("fell"), "wall_s": round(time.time() - t0, 1), "planner": m["planner"],
     }
+
+
+def rescore(sc, out: pathlib.Path) -> dict:
+    """The run's map (map.npz) and accepted footfalls (footfalls.csv) scored with the current
+    scoring (tercap_drake.runs.exploration.score_run), so runs made before a scoring change
+    (e.g. the floor-border rule of map_scoring) are counted the same way as later ones."""
+    import types
+
+    import numpy as np
+
+    from tercap_drake.runs.exploration import score_run
+    from tercap_drake.runs.records import read_footfalls
+    npz = np.load(out / "map.npz")
+    ff = read_footfalls(out / "footfalls.csv")
+    rows = [{"x": x, "y": y, "accepted": a > 0.5} for x, y, a in zip(ff["x"], ff["y"], ff["accepted"])]
+    smap = types.SimpleNamespace(mean=npz["mean"], std=npz["std"])
+    return score_run(smap, sc, types.SimpleNamespace(rows=rows))
 
 
 def _material_at(sc, xy) -> str:
@@ -85,7 +106,7 @@ def summary(rows: list[dict]) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| arena | size [m] | soft layer | planks | plates (depth, under) | found | false-positive blobs | "
+    lines = ["| arena | size [m] | soft layer | planks | plates (depth, under) | found | false-positive blobs (counting floor-border blobs) | "
              "IoU (walked) | walked [m] |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         if "error" in r:
@@ -94,7 +115,8 @@ def table(rows: list[dict]) -> str:
         plates = ", ".join(f"{d * 100:.1f} cm {m}" for d, m in zip(r["plate_depths_m"], r["plates_under"]))
         lines.append(f"| {r['scenario']} | {r['size_m'][0]:.2f} x {r['size_m'][1]:.2f} | {r['majority']} "
                      f"{r['layer_m'] * 100:.1f} cm | {r['planks']} | {plates} | {r['objects_found']} of {r['objects']} | "
-                     f"{r['false_positive_blobs']} | {r['iou_stiff_walked']:.2f} | {r['distance_walked_m']:.1f} |")
+                     f"{r['false_positive_blobs']} ({r.get('false_positive_blobs_strict', '-')}) | {r['iou_stiff_walked']:.2f} | "
+                     f"{r['distance_walked_m']:.1f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -77,3 +77,22 @@ def test_walked_mask_limits_scoring(truth):
     assert n == 4  # two planks, two plates
     with pytest.raises(ValueError):
         score_map(np.ones((3, 3)), truth)
+
+
+def test_a_blob_on_the_floor_border_is_not_a_false_object():
+    """Feet that stood on the rigid floor around the arena make a stiff blob at its edge: stiff
+    ground that is there, not a false object (it counts in false_positive_blobs_strict)."""
+    from tercap_drake.mapping.map_scoring import score_map
+    from tercap_drake.robot import scenario as scn
+    sc = scn.load_scenario("majority_mattress")
+    truth = scn.ground_truth(sc)
+    inside = np.flatnonzero(np.abs(truth.grid.x - 2.3) < 0.1)   # mid-way along the x axis
+    edge = np.flatnonzero(truth.grid.y > 0)[:3]                  # the first rows inside the arena
+    mean = np.ones(truth.stiff.shape)
+    mean[np.ix_(edge, inside)] = 0.0
+    s = score_map(mean, truth)
+    assert (s["false_positive_blobs"], s["false_positive_blobs_strict"]) == (0, 1)
+    mid = np.flatnonzero(np.abs(truth.grid.y - 2.3) < 0.1)      # the arena's middle: mattress only
+    mean[np.ix_(mid, inside)] = 0.0
+    s = score_map(mean, truth)
+    assert (s["false_positive_blobs"], s["false_positive_blobs_strict"]) == (1, 2)

@@ -197,7 +197,8 @@ def test_unseen_terrain_benchmark_summary_and_table():
     spec.loader.exec_module(bench)
     row = dict(seed=101, scenario="physics_101", size_m=[3.9, 3.2], layer_m=0.158, majority="foam", planks=2,
                plate_depths_m=[0.012, 0.023], plates_under=["foam", "mattress"], recall=1.0, objects_found=2,
-               objects=2, false_positive_blobs=0, iou_stiff=0.5, iou_stiff_walked=0.6, distance_walked_m=14.0)
+               objects=2, false_positive_blobs=0, false_positive_blobs_strict=1, iou_stiff=0.5, iou_stiff_walked=0.6,
+               distance_walked_m=14.0)
     miss = dict(row, seed=102, scenario="physics_102", recall=0.5, objects_found=1, false_positive_blobs=2,
                 iou_stiff_walked=0.9)
     s = bench.summary([row, miss, {"seed": 103, "scenario": "physics_103", "error": "boom"}])
@@ -206,5 +207,5 @@ def test_unseen_terrain_benchmark_summary_and_table():
     assert s["targets"] == {"recall_1_on_every_arena": False, "at_most_1_false_positive_each": False,
                             "iou_median_at_least_0.8": False}
     table = bench.table([row, {"seed": 103, "scenario": "physics_103", "error": "boom"}])
-    assert "| physics_101 | 3.90 x 3.20 | foam 15.8 cm | 2 | 1.2 cm foam, 2.3 cm mattress | 2 of 2 | 0 | 0.60 | 14.0 |" in table
+    assert "| physics_101 | 3.90 x 3.20 | foam 15.8 cm | 2 | 1.2 cm foam, 2.3 cm mattress | 2 of 2 | 0 (1) | 0.60 | 14.0 |" in table
     assert "physics_103 | error: boom" in table

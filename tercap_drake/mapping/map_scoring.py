@@ -13,7 +13,10 @@ experiments and the planner study of 7.3). Pure numpy/scipy.
 * ``iou_stiff``: |stiff & truth| / |stiff | truth| inside the mask (1.0 when both are empty);
 * blobs: 8-connected components of the stiff cells inside the mask (``scipy.ndimage.label``);
   a buried object is *found* when a blob overlaps one of its cells; ``false_positive_blobs``
-  counts blobs that overlap no stiff truth cell (buried object or rigid surface);
+  counts blobs that neither overlap nor touch (8-neighbour) a stiff truth cell: a buried
+  object, a rigid surface, or the rigid floor around the arena (a blob at the arena's edge made
+  by feet that stood on the floor border reads stiff ground that is there, so it is not a false
+  object; it was counted as one before issue 20, ``false_positive_blobs_strict`` keeps that count);
 * ``rmse`` of the mean against the truth rho (0 stiff, 1 soft) inside the mask.
 
 :func:`lawnmower_observations` is the synthetic measurement model used to test the map and
@@ -129,9 +132,12 @@ def score_map(mean, truth, footfall_xy=None, std=None, threshold: float = 0.5,
     for oid, c in sorted(object_centers(truth).items()):
         found = bool(np.any(stiff_blob & (truth.buried_id == oid)))
         objects.append({"id": oid, "center": [c[0], c[1]], "found": found})
-    fp = sum(1 for b in keep if not np.any(truth.stiff[labels == b]))
+    strict = sum(1 for b in keep if not np.any(truth.stiff[labels == b]))
+    fp = sum(1 for b in keep
+             if not np.any(truth.stiff[ndimage.binary_dilation(labels == b, structure=EIGHT)]))
     recall = float(np.mean([o["found"] for o in objects])) if objects else 1.0
     err = (mean - truth.rho)[mask]
     rmse = float(np.sqrt(np.mean(err ** 2))) if err.size else float("nan")
     return {"objects": objects, "recall": recall, "false_positive_blobs": int(fp), "iou_stiff": iou,
-            "rmse": rmse, "blobs": len(keep), "mask_cells": int(mask.sum())}
+            "rmse": rmse, "blobs": len(keep), "mask_cells": int(mask.sum()),
+            "false_positive_blobs_strict": int(strict)}

@@ -31,7 +31,7 @@ def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3, prio
     mean = np.asarray(smap.mean)
     s = map_scoring.score_map(mean, truth, footfall_xy=xy, walked_radius=walked_radius)
     out = {k: s[k] for k in ("objects", "recall", "false_positive_blobs", "iou_stiff", "rmse", "blobs",
-                             "mask_cells")}
+                             "mask_cells", "false_positive_blobs_strict")}
     walked = map_scoring.score_map(mean, truth, mask=map_scoring.known_mask(smap.std, prior_std))
     out["iou_stiff_walked"] = walked["iou_stiff"]
     return out
