@@ -109,9 +109,11 @@ nb.show(fig, "05_cmaes_candidates")
 
 # %%
 recorded_map, recorded_metrics = nb.data_dir() / "explore_map.npz", nb.data_dir() / "explore_metrics.json"
-explore_config = RunConfig().validate()
+from tercap_drake.runs.exploration import with_budget  # noqa: E402
+
+explore_config = with_budget(RunConfig().validate(), sc)   # the default budget: a share of the lawnmower
 ep = explore_config.planner
-print(f"exploration: planner {ep.kind}, distance budget {ep.planner.distance_budget} m, seed {ep.planner.seed}, "
+print(f"exploration: planner {ep.kind}, distance budget {ep.planner.distance_budget:.1f} m, seed {ep.planner.seed}, "
       f"worker {ep.worker}, latency {ep.latency_s} s of simulated time")
 if SHORT:
     ex = json.loads(nb.data_file(recorded_metrics.name).read_text())
