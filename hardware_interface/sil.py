@@ -209,7 +209,7 @@ def _sil_main(shm_name: str, lock, scenario_name: str, sim_config) -> None:
     from pydrake.systems.analysis import Simulator
 
     from tercap_drake.hardware_interface.hebi_system import HebiConfig
-    from tercap_drake.robot import scenario as scn
+    from tercap_drake.robot import scenario_catalog
     from tercap_drake.robot import sim_robot
     from pydrake.math import RollPitchYaw, RotationMatrix
     from pydrake.common.eigen_geometry import Quaternion
@@ -217,7 +217,7 @@ def _sil_main(shm_name: str, lock, scenario_name: str, sim_config) -> None:
     shm = shared_memory.SharedMemory(name=shm_name)
     buf = np.ndarray((SIZE,), dtype=np.float64, buffer=shm.buf)
     try:
-        sc = scn.load_scenario(scenario_name)
+        sc = scenario_catalog.load_scenario(scenario_name)
         diagram, h = sim_robot.build_simulated_daisy(sc, sim_config)
         sim = Simulator(diagram)
         ctx = sim.get_mutable_context()

@@ -13,6 +13,7 @@ from scipy import stats
 from tercap_drake.cli import main
 from tercap_drake.mapping import map_metrics
 from tercap_drake.mapping.map_scoring import arena_mask
+from tercap_drake.robot import scenario_catalog
 from tercap_drake.robot import scenario as scn
 from tercap_drake.robot.random_arena import random_scenario
 from tercap_drake.runs import sweep
@@ -155,7 +156,7 @@ def test_physics_sweep_writes_physics_rows(tmp_path, full_length):
     rows = _rows(out / "sweep.csv")
     k = 10 if full_length else 3
     assert len(rows) == k and list(rows[0]) == sweep.COLUMNS
-    sc = scn.load_scenario("physics_0")
+    sc = scenario_catalog.load_scenario("physics_0")
     budget = float(rows[0]["budget_m"])
     assert budget == pytest.approx(0.1 * __import__(
         "tercap_drake.planning.measurement_model", fromlist=["x"]).full_lawnmower_length(sc))
@@ -211,7 +212,7 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
         assert out_dir == (out / "runs" / f"arena0_greedy_seed{seed}").resolve()
         assert config.planner.planner.distance_budget == pytest.approx(
             0.2 * __import__("tercap_drake.planning.measurement_model", fromlist=["x"]).full_lawnmower_length(
-                scn.load_scenario("physics_5")))
+                scenario_catalog.load_scenario("physics_5")))
     rows = _rows(out / "sweep.csv")
     assert len(rows) == 4 and {r["distance_m"] for r in rows} == {"0.4"}
     assert {(r["accepted"], r["classification_accuracy"], r["efsm_complete_fraction"], r["realtime_factor"])

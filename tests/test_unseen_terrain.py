@@ -17,6 +17,7 @@ from tercap_drake.perception.stiffness import (
 from tercap_drake.planning.measurement_model import full_lawnmower_length
 from tercap_drake.robot import random_arena
 from tercap_drake.robot import scenario as scn
+from tercap_drake.robot import scenario_catalog
 from tercap_drake.run_config import RunConfig, load_run_config
 from tercap_drake.runs.exploration import distance_budget, with_budget
 from test_stiffness import T15, spring_sequence
@@ -48,14 +49,17 @@ def test_development_and_held_out_seeds_differ_and_arenas_vary():
 
 
 def test_generated_scenarios_load_by_name_and_round_trip_as_yaml(tmp_path):
-    sc = scn.load_scenario("physics_101")
+    sc = scenario_catalog.load_scenario("physics_101")
     assert sc == random_arena.random_physics_scenario(101)
-    assert scn.load_scenario("random_3") == random_arena.random_scenario(3)
+    assert scenario_catalog.load_scenario("random_3") == random_arena.random_scenario(3)
+    assert scenario_catalog.load_scenario("mattress") == scn.load_scenario("mattress")
     path = tmp_path / "arena.yaml"
     path.write_text(scn.scenario_yaml(sc))
-    assert scn.load_scenario(path) == sc
+    assert scenario_catalog.load_scenario(path) == sc == scn.load_scenario(path)
     with pytest.raises(ConfigError, match="physics_SEED"):
-        scn.load_scenario("physics_x")
+        scenario_catalog.load_scenario("physics_x")
+    with pytest.raises(ConfigError, match="physics_SEED"):    # the file loader knows files only
+        scn.load_scenario("physics_101")
 
 
 # --------------------------------------------------------------------------- online scale
@@ -130,7 +134,7 @@ def test_scale_is_a_checked_key():
 def test_default_budget_is_most_of_the_arenas_lawnmower():
     cfg = RunConfig()
     for name in ("majority_mattress", "physics_101", "physics_4"):
-        sc = scn.load_scenario(name)
+        sc = scenario_catalog.load_scenario(name)
         full = full_lawnmower_length(sc)
         assert distance_budget(cfg, sc) == pytest.approx(0.9 * full)
         assert with_budget(cfg, sc).planner.planner.distance_budget == pytest.approx(0.9 * full)

@@ -6,7 +6,7 @@ import math
 import pathlib
 
 from tercap_drake.config import MAX_SEED, ConfigError
-from tercap_drake.robot import scenario as scn
+from tercap_drake.robot import scenario_catalog
 from tercap_drake.run_config import load_run_config
 
 log = logging.getLogger("tercap")
@@ -83,7 +83,7 @@ def run_config(args, flags=()):
 def setup(args, flags=()):
     """Scenario, run config and output folder from the common flags; ``flags``: the command's
     own overrides as (key, value, flag name), applied before validation."""
-    scenario = scn.load_scenario(args.scenario)
+    scenario = scenario_catalog.load_scenario(args.scenario)
     config = run_config(args, flags)
     out = make_out_dir(args.out)
     replay = getattr(args, "replay", None)

@@ -29,7 +29,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from tercap_drake.config import ConfigError
     from tercap_drake.runs.exploration import run_explore
 
     flags = [(key, value, flag) for key, value, flag in (

@@ -54,13 +54,14 @@ def config_from_log(header: dict, overrides=(), label: str = "run log header"):
 def run(args) -> int:
     from tercap_drake.hardware_interface.run_log import read_run_log
     from tercap_drake.robot import scenario as scn
+    from tercap_drake.robot import scenario_catalog
     from tercap_drake.run_config import load_run_config
     from tercap_drake.runs.replay import run_replay
 
     path = pathlib.Path(args.log)
     if not path.is_file():
         raise ConfigError(f"{path}: no such run log")
-    scenario = scn.load_scenario(args.scenario) if args.scenario else None  # a bad --scenario: exit 2 first
+    scenario = scenario_catalog.load_scenario(args.scenario) if args.scenario else None  # a bad --scenario: exit 2 first
     try:
         log = read_run_log(path, repair=args.repair)
     except (ValueError, OSError) as e:

@@ -101,7 +101,7 @@ def _study(args):
             raise ConfigError(f"{', '.join(given_flags)}: not with --scenario-files (the arenas are the files)")
         import pathlib
 
-        from tercap_drake.robot.scenario import load_scenario
+        from tercap_drake.robot.scenario_catalog import load_scenario
         for f in files:  # now, not in a worker
             load_scenario(f)
         # a file by its absolute path: a worker may run in another folder (names stay names)

@@ -132,20 +132,6 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
-GENERATED = {"physics": "random_physics_scenario", "random": "random_scenario"}
-
-
-def generated_scenario(name: str) -> Scenario | None:
-    """``physics_SEED`` / ``random_SEED``: the seeded arenas of tercap_drake.robot.random_arena
-    (physics arenas for unseen-terrain tests, majority-mattress arenas for planner studies);
-    None for any other name."""
-    kind, _, seed = str(name).partition("_")
-    if kind not in GENERATED or not seed.isdigit() or pathlib.Path(str(name)).suffix:
-        return None
-    from tercap_drake.robot import random_arena
-    return getattr(random_arena, GENERATED[kind])(int(seed))
-
-
 def scenario_yaml(sc: Scenario) -> str:
     """The scenario as a YAML file that load_scenario reads back to an equal Scenario."""
     import yaml
@@ -156,13 +142,11 @@ def scenario_yaml(sc: Scenario) -> str:
 
 
 def load_scenario(name_or_path: str | pathlib.Path) -> Scenario:
-    """Load and validate a scenario by name (``models/scenarios/NAME.yaml``), generated name
-    (``physics_SEED``, ``random_SEED``: :func:`generated_scenario`) or path."""
+    """Load and validate a scenario by name (``models/scenarios/NAME.yaml``) or path. The
+    generated names (``physics_SEED``, ``random_SEED``) are resolved one stage up, by
+    ``tercap_drake.robot.scenario_catalog.load_scenario``, which every command uses."""
     path = scenario_path(name_or_path)
     if not path.is_file():
-        generated = generated_scenario(str(name_or_path))
-        if generated is not None:
-            return generated
         raise ConfigError(
             f"{name_or_path}: no such scenario (built-in: {', '.join(available_scenarios())}; "
             f"generated: physics_SEED, random_SEED)")

@@ -132,8 +132,7 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
     import datetime
 
     from tercap_drake.planning.measurement_model import run_measurement_model
-    from tercap_drake.runs.records import FOOTFALL_COLUMNS, CsvRecorder, write_json
-    from tercap_drake.runs.run import RunResult, RunSpec, provenance, write_config_yaml
+    from tercap_drake.runs.run import RunResult, RunSpec, provenance
 
     started = datetime.datetime.now(datetime.timezone.utc)
     out = pathlib.Path(out_dir) if out_dir else None

@@ -123,7 +123,7 @@ def _names_worker(path, keys) -> bool:
 def scenario_of(study: Study, arena: int):
     """The scenario of arena number ``arena`` in ``study``."""
     if study.scenario_files:
-        from tercap_drake.robot.scenario import load_scenario
+        from tercap_drake.robot.scenario_catalog import load_scenario
         return load_scenario(study.scenario_files[arena])
     if study.physics:
         from tercap_drake.robot.random_arena import random_physics_scenario
