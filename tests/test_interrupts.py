@@ -13,6 +13,20 @@ import time
 
 import pytest
 
+
+@pytest.fixture(autouse=True)
+def sigint_as_a_terminal_sends_it():
+    """A shell that starts pytest in the background (``cmd &``) ignores SIGINT in it, and the
+    ignore is inherited by every child: these tests would then test nothing. They restore
+    Python's default SIGINT handler in this process (and in the runs they start) while they run."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def _default_sigint() -> None:   # in the child, before exec
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -26,7 +40,7 @@ def rows(path) -> int:
 def interrupt_when_measured(argv, out, sig, min_rows=60, limit_s=300):
     """Start ``tercap argv``, send ``sig`` once out/trajectory.csv holds ``min_rows`` samples,
     return (exit status, stderr)."""
-    p = subprocess.Popen([sys.executable, "-m", "tercap_drake.cli", *argv], cwd=ROOT,
+    p = subprocess.Popen([sys.executable, "-m", "tercap_drake.cli", *argv], cwd=ROOT, preexec_fn=_default_sigint,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + limit_s  # a guard against a hang, not an assertion on speed
     while rows(out / "trajectory.csv") < min_rows and p.poll() is None and time.monotonic() < deadline:

@@ -60,10 +60,15 @@ class TrajectoryRecorder:
         contact = truth and sim_robot.chassis_in_contact(sim.eval(sim.robot, "contact_results"), sim.handles)
         s = Sample(t, (p[0], p[1], p[2], rpy.roll_angle(), rpy.pitch_angle(), rpy.yaw_angle()),
                    phase, target, done, contact)
+        est = planar_pose(estimate)
+        odo = (planar_pose(sim.eval(sim.odometry_monitor, "X_MB"))
+               if getattr(sim, "odometry_monitor", None) is not None else None)
+        # Appended together, after every evaluation: a signal raised in between (Ctrl-C, SIGTERM)
+        # must not leave the lists one sample apart (localisation_error pairs them).
         self.samples.append(s)
-        self.estimates.append(planar_pose(estimate))
-        if getattr(sim, "odometry_monitor", None) is not None:
-            self.odometry.append(planar_pose(sim.eval(sim.odometry_monitor, "X_MB")))
+        self.estimates.append(est)
+        if odo is not None:
+            self.odometry.append(odo)
         if self._csv:
             self._csv.write([t, *s.pose, *phase, s.target])
         return s
@@ -81,8 +86,11 @@ class TrajectoryRecorder:
         """Planar error of the pipeline's X_MB against the simulator's truth (final, largest),
         and the drift of leg odometry (the thesis' vision-denied localisation), final and per
         metre walked, when it ran (as the localisation or alongside it)."""
-        truth = np.array([[s.pose[0], s.pose[1]] for s in self.samples])
-        est = np.array([[e[0], e[1]] for e in self.estimates])
+        n = min(len(self.samples), len(self.estimates))   # equal unless a signal fell between two appends
+        if n == 0:
+            return {}
+        truth = np.array([[s.pose[0], s.pose[1]] for s in self.samples[:n]])
+        est = np.array([[e[0], e[1]] for e in self.estimates[:n]])
         err = np.linalg.norm(est - truth, axis=1)
         dist = float(np.sum(np.linalg.norm(np.diff(truth, axis=0), axis=1)))
         out = {"localisation_error_final_m": float(err[-1]), "localisation_error_max_m": float(err.max())}
