@@ -469,3 +469,17 @@ def test_adaptive_is_an_alias_of_the_value_weighted_planner():
     assert cell_weights(prior_map(GpMapConfig(), scn.map_grid(sc)), PlannerConfig(objective="cmaes")) is None
     PlannerConfig(objective="adaptive").validate()
     assert PlannerSystemConfig().kind == "cmaes"  # the main job's default since issue 20 (the thesis' objective)
+
+
+def test_p_g_lanes_follow_the_budget():
+    """Lanes as close as the budget lets the local paths cover the arena: two stance radii for
+    the default budget (0.9 of the coverage lawnmower), wider for less, the old 2.37 m at most."""
+    from tercap_drake.planning.measurement_model import full_lawnmower_length
+    sc = scn.load_scenario("majority_mattress")
+    start = (*sc.start.xy, 0.0)
+    L = full_lawnmower_length(sc)
+    lanes = [PlannerConfig(distance_budget=b * L).lanes(0.55, sc.arena.size, start) for b in (0.1, 0.5, 0.9, 2.0)]
+    assert lanes[0] == pytest.approx(2.368857754, rel=1e-6) and lanes[2] == lanes[3] == pytest.approx(1.1)
+    assert lanes[0] > lanes[1] > lanes[2]
+    assert PlannerConfig(lane_spacing=0.7, distance_budget=L).lanes(0.55, sc.arena.size, start) == 0.7
+    assert PlannerConfig().lanes(0.55, sc.arena.size, start) == pytest.approx(1.1)   # no budget: closest

@@ -84,7 +84,7 @@ class PlannerConfig:
     nodes: int = field(3, max=100)             # intermediate nodes optimised per local path
     sigma0: float = field(0.3, rule="positive")              # initial CMA-ES step, in units of B/2
     penalty_weight: float = field(20.0, rule="non-negative")     # w_p of the budget penalty
-    lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: 2 stance radii (lanes())
+    lane_spacing: float = field(0.0, rule="non-negative")        # P_g lane spacing [m]; 0: from the budget (lanes())
     coverage_spacing: float = field(0.5, rule="positive")    # lane spacing of the thesis' predetermined lawnmower [m]
     body_margin: float = field(0.6, rule="non-negative")         # nodes stay this far inside the arena (feet inside) [m]
     # Total distance to walk [m]. 0: a run sets it from planner.budget_fraction of the arena's
@@ -109,15 +109,29 @@ class PlannerConfig:
             raise ValueError("budget, horizon, iterations, population and nodes must be positive")
         return self
 
-    def lanes(self, stance_radius: float = d.NOMINAL_STANCE_RADIUS) -> float:
-        """P_g lane spacing: explicit, or two stance radii, so the feet of neighbouring lanes
-        meet even where the local paths do not detour. (It was two swath half-widths, feet plus
-        the largest local detour, 2.37 m: the planners then ended P_g at 0.5-0.8 of the arena's
-        lawnmower length and, in the measurement model, found every plate on 6 of 8 random
-        physics arenas whatever the budget; at 1.1 m, on 8 of 8 by 0.875 of it. docs/unseen-terrain.md.)"""
+    def lanes(self, stance_radius: float = d.NOMINAL_STANCE_RADIUS, arena_size=None, start=None) -> float:
+        """P_g lane spacing: explicit (``lane_spacing``), else as close as the distance budget
+        lets the local paths cover the arena, between two stance radii (the feet of neighbouring
+        lanes meet even where the local paths do not detour) and two swath half-widths (feet plus
+        the largest local detour, 2.37 m: the spacing before issue 20).
+
+        A local path walks about B / h metres per metre of P_g, and P_g with lanes s apart is
+        about ``coverage_spacing / s`` of the coverage lawnmower's length L, so the budget D is
+        spent over the whole arena at s = (B / h) coverage_spacing L / D. Without an arena or a
+        budget: two stance radii. Measured (measurement model, 8 random physics arenas, docs/
+        unseen-terrain.md): with 2.37 m lanes the planners ended P_g at 0.5-0.8 of L and found
+        every plate on 6 of 8 whatever the budget; at 1.1 m (the spacing for the default budget,
+        0.9 L) on 8 of 8 by 0.875 L."""
         if self.lane_spacing > 0:
             return self.lane_spacing
-        return 2.0 * stance_radius
+        closest = 2.0 * stance_radius
+        detour = math.sqrt(max((self.budget / 2) ** 2 - (self.horizon / 2) ** 2, 0.0))
+        widest = 2.0 * (stance_radius + detour)
+        if arena_size is None or start is None or self.distance_budget <= 0:
+            return closest
+        full = polyline_length(lawnmower_lanes(arena_size, start, self.coverage_spacing, self.body_margin, False))
+        s = (self.budget / self.horizon) * self.coverage_spacing * full / self.distance_budget
+        return float(min(max(s, closest), max(widest, closest)))
 
 
 # ------------------------------------------------------------------------- paths and penalty
@@ -298,7 +312,8 @@ class CmaesPlanner:
         self.cfg = cfg.validate()
         self.walker = KinematicGait(gait)
         self.local = LocalPlanner(cfg, self.walker, arena_size, gp)
-        self.global_path = lawnmower_lanes(arena_size, start_pose, cfg.lanes(self.walker.config.stance_radius),
+        self.global_path = lawnmower_lanes(arena_size, start_pose,
+                                           cfg.lanes(self.walker.config.stance_radius, arena_size, start_pose),
                                            cfg.body_margin, centred=True)
         self.total = polyline_length(self.global_path)
         self.progress, self.replans, self.swing_tripod = 0.0, 0, 1
