@@ -236,9 +236,9 @@ def _add_soft_region(plant, world, xs, ys, mats, names, name, table, config, sap
     return gid, scn.TerrainBox(name, lo[0], hi[0], lo[1], hi[1], 0.0, t)
 
 
-def cover_boxes(scenario: scn.Scenario, table: dict) -> list:
-    """The soft layer left above each rigid buried object, as boxes of the surface material with
-    the object's depth as their thickness (one per surface tile the object lies under).
+def cover_boxes(scenario: scn.Scenario, table: dict) -> list[tuple[int, scn.TerrainBox]]:
+    """The soft layer left above each rigid buried object: (object index, box of the surface
+    material, 2 d thick) pairs, one per surface tile the object lies under.
 
     Why: a soft layer of thickness h on rigid ground is stiffer the thinner it is (an elastic
     foundation's stiffness goes as E / h; Drake's compliant box of thickness h has a pressure
@@ -267,8 +267,8 @@ def cover_boxes(scenario: scn.Scenario, table: dict) -> list:
                 bx0, bx1, by0, by1 = max(x0, xs[c]), min(x1, xs[c + 1]), max(y0, ys[r]), min(y1, ys[r + 1])
                 if table[m].rigid or bx1 - bx0 < 1e-6 or by1 - by0 < 1e-6:
                     continue
-                out.append(scn.TerrainBox(m, float(bx0), float(bx1), float(by0), float(by1), 0.0,
-                                          2.0 * float(b.depth), buried_id=-2 - i))
+                out.append((i, scn.TerrainBox(m, float(bx0), float(bx1), float(by0), float(by1), 0.0,
+                                              2.0 * float(b.depth))))
     return out
 
 
@@ -321,11 +321,11 @@ def add_terrain(plant, scenario: scn.Scenario, config: ContactConfig, *, sap: bo
                 color[3] = min(color[3], 0.5)
             plant.RegisterVisualGeometry(world, X, shape, name + "_visual", color)
     if config.buried_cover:
-        for k, b in enumerate(cover_boxes(scenario, table)):
+        for k, (i, b) in enumerate(cover_boxes(scenario, table)):
             shape = Box(b.x1 - b.x0, b.y1 - b.y0, b.thickness)
             X = RigidTransform([0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1), -0.5 * b.thickness])
             mat = _cover_material(table[b.material], 0.5 * b.thickness, scenario.layer_thickness)
-            gid = plant.RegisterCollisionGeometry(world, X, shape, f"cover_{-2 - b.buried_id}_{k}_{b.material}",
+            gid = plant.RegisterCollisionGeometry(world, X, shape, f"cover_{i}_{k}_{b.material}",
                                                   _proximity(mat, config, sap))
             out[gid] = b
     return TerrainGeometry(out, table)
