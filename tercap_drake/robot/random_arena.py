@@ -22,6 +22,22 @@ def _overlaps(a, b, gap: float) -> bool:
     return abs(ax - bx) < (aw + bw) / 2 + gap and abs(ay - by) < (ah + bh) / 2 + gap
 
 
+def _place(rng, W: float, H: float, w: float, h: float, avoid, tries: int):
+    """A w x h box (centre x, centre y, w, h) drawn uniformly inside a W x H arena, EDGE from its
+    sides and GAP from every box of ``avoid``; None after ``tries`` draws that all collide."""
+    for _ in range(tries):
+        box = (rng.uniform(EDGE + w / 2, W - EDGE - w / 2), rng.uniform(EDGE + h / 2, H - EDGE - h / 2), w, h)
+        if not any(_overlaps(box, b, GAP) for b in avoid):
+            return box
+    return None
+
+
+def _plank_size(rng, longest: float):
+    """A plank's (w, h): 0.25-0.35 m wide, 0.8 m to ``longest`` long, along x or y at random."""
+    w, h = rng.uniform(0.25, 0.35), rng.uniform(0.8, longest)
+    return (h, w) if rng.random() < 0.5 else (w, h)
+
+
 def random_scenario(seed: int, planks=(1, 3), plates=(2, 4)) -> scn.Scenario:
     """A random majority-mattress arena (same seed, same arena)."""
     rng = np.random.default_rng([20261214, int(seed)])
@@ -29,19 +45,14 @@ def random_scenario(seed: int, planks=(1, 3), plates=(2, 4)) -> scn.Scenario:
     start = (0.6, 0.6)
     keep_clear = (start[0], start[1], 0.5, 0.5)  # the robot starts on mattress
 
-    def place(w, h, tries=200):
-        for _ in range(tries):
-            c = (rng.uniform(EDGE + w / 2, ARENA - EDGE - w / 2), rng.uniform(EDGE + h / 2, ARENA - EDGE - h / 2))
-            box = (c[0], c[1], w, h)
-            if not any(_overlaps(box, b, GAP) for b in boxes + [keep_clear]):
-                boxes.append(box)
-                return c
-        return None
+    def place(w, h):
+        box = _place(rng, ARENA, ARENA, w, h, boxes + [keep_clear], tries=200)
+        if box is not None:
+            boxes.append(box)
+        return box
 
     for _ in range(int(rng.integers(planks[0], planks[1] + 1))):
-        w, h = rng.uniform(0.25, 0.35), rng.uniform(0.8, 1.4)
-        if rng.random() < 0.5:
-            w, h = h, w
+        w, h = _plank_size(rng, 1.4)
         c = place(w, h)
         if c is not None:
             patches.append(scn.Patch(material="plank", center=[float(c[0]), float(c[1])], size=[float(w), float(h)]))
@@ -83,13 +94,8 @@ def random_physics_scenario(seed: int, size=(3.0, 4.6), layer=(0.1, 0.3), planks
     keep_clear = (start[0], start[1], 0.6, 0.6)   # the robot starts on the majority
     boxes, patches, buried = [], [], []
 
-    def place(w, h, avoid, tries=300):
-        for _ in range(tries):
-            c = (rng.uniform(EDGE + w / 2, W - EDGE - w / 2), rng.uniform(EDGE + h / 2, H - EDGE - h / 2))
-            box = (c[0], c[1], w, h)
-            if not any(_overlaps(box, b, GAP) for b in avoid + [keep_clear]):
-                return box
-        return None
+    def place(w, h, avoid):
+        return _place(rng, W, H, w, h, avoid + [keep_clear], tries=300)
 
     soft_patches = []
     for _ in range(int(rng.integers(minority[0], minority[1] + 1))):
@@ -101,10 +107,7 @@ def random_physics_scenario(seed: int, size=(3.0, 4.6), layer=(0.1, 0.3), planks
                                      size=[float(box[2]), float(box[3])]))
     n_planks = 0
     for _ in range(int(rng.integers(planks[0], planks[1] + 1))):
-        w, h = rng.uniform(0.25, 0.35), rng.uniform(0.8, min(1.4, 0.5 * min(W, H)))
-        if rng.random() < 0.5:
-            w, h = h, w
-        box = place(w, h, boxes)
+        box = place(*_plank_size(rng, min(1.4, 0.5 * min(W, H))), boxes)
         if box is not None:
             boxes.append(box)
             n_planks += 1
