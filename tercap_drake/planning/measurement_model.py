@@ -42,7 +42,6 @@ from tercap_drake.planning.planner import (
     PlannerConfig,
     WalkState,
     make_planner,
-    polyline_length,
 )
 from tercap_drake.resources import notebook_data_dir
 from tercap_drake.robot import scenario as scn
@@ -203,11 +202,9 @@ def fit_noise(runs=None, startup: int = 2) -> tuple[MeasurementModelConfig, dict
 
 
 def full_lawnmower_length(sc: scn.Scenario, cfg: PlannerConfig | None = None) -> float:
-    """Length of the thesis' predetermined lawnmower over the arena from the start pose."""
-    from tercap_drake.planning.planner import lawnmower_lanes
-    cfg = cfg or PlannerConfig()
-    start = (*sc.start.xy, sc.start.yaw)
-    return polyline_length(lawnmower_lanes(sc.arena.size, start, cfg.coverage_spacing, cfg.body_margin, False))
+    """Length of the thesis' predetermined lawnmower over the arena from the start pose
+    (:meth:`PlannerConfig.coverage_length`)."""
+    return (cfg or PlannerConfig()).coverage_length(sc.arena.size, (*sc.start.xy, sc.start.yaw))
 
 
 def run_measurement_model(sc: scn.Scenario, planner_kind: str, seed: int, budget_m: float,

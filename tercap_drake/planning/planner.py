@@ -109,6 +109,11 @@ class PlannerConfig:
             raise ValueError("budget, horizon, iterations, population and nodes must be positive")
         return self
 
+    def coverage_length(self, arena_size, start) -> float:
+        """Length of the thesis' predetermined lawnmower (lanes ``coverage_spacing`` apart) over
+        the arena from ``start``: what the distance budget and P_g's lanes are measured against."""
+        return polyline_length(lawnmower_lanes(arena_size, start, self.coverage_spacing, self.body_margin, False))
+
     def lanes(self, stance_radius: float = d.NOMINAL_STANCE_RADIUS, arena_size=None, start=None) -> float:
         """P_g lane spacing: explicit (``lane_spacing``), else as close as the distance budget
         lets the local paths cover the arena, between two stance radii (the feet of neighbouring
@@ -129,7 +134,7 @@ class PlannerConfig:
         widest = 2.0 * (stance_radius + detour)
         if arena_size is None or start is None or self.distance_budget <= 0:
             return closest
-        full = polyline_length(lawnmower_lanes(arena_size, start, self.coverage_spacing, self.body_margin, False))
+        full = self.coverage_length(arena_size, start)
         s = (self.budget / self.horizon) * self.coverage_spacing * full / self.distance_budget
         return float(min(max(s, closest), max(widest, closest)))
 
