@@ -73,13 +73,14 @@ def rescore(sc, out: pathlib.Path) -> dict:
 
     import numpy as np
 
+    from tercap_drake.run_config import load_run_config
     from tercap_drake.runs.exploration import score_run
     from tercap_drake.runs.records import read_footfalls
     npz = np.load(out / "map.npz")
     ff = read_footfalls(out / "footfalls.csv")
     rows = [{"x": x, "y": y, "accepted": a > 0.5} for x, y, a in zip(ff["x"], ff["y"], ff["accepted"])]
     smap = types.SimpleNamespace(mean=npz["mean"], std=npz["std"])
-    return score_run(smap, sc, types.SimpleNamespace(rows=rows))
+    return score_run(smap, sc, types.SimpleNamespace(rows=rows), load_run_config(out / "config.yaml").mapping)
 
 
 def _material_at(sc, xy) -> str:

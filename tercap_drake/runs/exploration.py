@@ -21,10 +21,10 @@ from tercap_drake.runs.plots import footfall_map, planner_words, words
 from tercap_drake.runs.trajectory import write_map_outputs
 
 
-def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3, prior_std: float = 1.0) -> dict:
+def score_run(smap, scenario, log: FootfallLog, mapping, walked_radius: float = 0.3) -> dict:
     """The map against the scenario's truth over the cells within ``walked_radius`` of an
     accepted footfall; ``iou_stiff_walked`` over the cells whose std fell below 0.8 of the
-    prior's (``prior_std``: the GP's latent prior std, 1 for the default map)."""
+    prior's (``mapping``: the run's GpMapConfig, which sets the prior std)."""
     truth = scn.ground_truth(scenario)
     acc = [(r["x"], r["y"]) for r in log.rows if r["accepted"]]
     xy = np.array(acc) if acc else np.zeros((0, 2))
@@ -32,7 +32,7 @@ def score_run(smap, scenario, log: FootfallLog, walked_radius: float = 0.3, prio
     s = map_scoring.score_map(mean, truth, footfall_xy=xy, walked_radius=walked_radius)
     out = {k: s[k] for k in ("objects", "recall", "false_positive_blobs", "iou_stiff", "rmse", "blobs",
                              "mask_cells", "false_positive_blobs_strict")}
-    walked = map_scoring.score_map(mean, truth, mask=map_scoring.known_mask(smap.std, prior_std))
+    walked = map_scoring.score_map(mean, truth, mask=map_scoring.known_mask(smap.std, prior_std(mapping)))
     out["iou_stiff_walked"] = walked["iou_stiff"]
     return out
 
@@ -102,7 +102,7 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
         "map_observations": int(smap.n_obs),
     }
     metrics.update(run.base_metrics())
-    metrics.update(score_run(smap, scenario, run.footfall_log, prior_std=prior_std(config.mapping)))
+    metrics.update(score_run(smap, scenario, run.footfall_log, config.mapping))
     what = f"Exploration of {words(scenario.name)} with {planner_words(pc.kind)}"
     return run.finish(metrics, map_title=f"{what}: {score_words(metrics)}",
                       footfalls_title=f"Footfall stiffness scores: {what[0].lower()}{what[1:]}")
@@ -156,7 +156,7 @@ def run_explore_measurement_model(scenario, config, *, out_dir=None):
         "map_observations": int(smap.n_obs), "footfalls": len(rows),
         "accepted": int(sum(f["accepted"] for f in rows)),
     }
-    metrics.update(score_run(smap, scenario, log, prior_std=prior_std(config.mapping)))
+    metrics.update(score_run(smap, scenario, log, config.mapping))
     metrics["checkpoints"] = r["rows"]
     metrics["provenance"] = provenance(RunSpec("explore", config, scenario), started)
     if r["interrupted"]:

@@ -95,5 +95,5 @@ def run_hardware(group, scenario, config, *, path=None, planner: bool = False, d
             metrics[k] = base[k]
     if run.pipe.mapper is not None and scenario is not None:
         from tercap_drake.runs.exploration import score_run
-        metrics.update(score_run(run.stiffness_map(), scenario, run.footfall_log))
+        metrics.update(score_run(run.stiffness_map(), scenario, run.footfall_log, run.spec.config.mapping))
     return run.finish(metrics)
