@@ -384,7 +384,8 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         return _measurement(sequence, id, reason=reason)
     peak = float(np.max(sequence.fz))
     pressed = peak >= c.rigid_min_force
-    read = dict(extension=float(np.max(dz) - np.min(dz)), peak_force=peak, t_k=float(t_k[sequence.leg]))
+    t_leg = float(t_k[sequence.leg])   # this leg's reference stiffness
+    read = dict(extension=float(np.max(dz) - np.min(dz)), peak_force=peak, t_k=t_leg)
     if read["extension"] < _shrunk(c.rigid_extension, c.rigid_relative, ref.soft_extension()):  # Check 3: rigid
         if not pressed:
             return _measurement(sequence, id, reason="light_load", **read)
@@ -413,16 +414,16 @@ def extract(sequence: FootfallSequence, config: StiffnessExtractorConfig = Stiff
         return _measurement(sequence, id, reason="non_finite_stiffness", **stats)
     if K <= 0.0:
         return _measurement(sequence, id, reason="negative_stiffness", **stats)
-    rho = min(float(t_k[sequence.leg]) / K, 1.0)
+    rho = min(t_leg / K, 1.0)
     if jump:
         # A step in the ramp is a glitch on soft ground, but on a foot that meets something hard
         # part-way (soft layer, then a buried plate) it is the object itself: kept when the ramp
         # is at least kink_ratio x as stiff as the leg's reference (rho <= 1 / kink_ratio).
-        if K >= c.kink_ratio * float(t_k[sequence.leg]):
+        if K >= c.kink_ratio * t_leg:
             return _measurement(sequence, id, rho=rho, fit="kinked", **stats)
         return _measurement(sequence, id, reason="discontinuity", **stats)
     gate = "rse" if rse > c.max_rse else "mse" if mse > c.max_mse else ""
-    if gate and c.stiff_ratio > 0 and K >= c.stiff_ratio * float(t_k[sequence.leg]):
+    if gate and c.stiff_ratio > 0 and K >= c.stiff_ratio * t_leg:
         # Far stiffer than the reference: the fit is poor (a kinked ramp: soft layer, then
         # something hard), but no fit error turns K >= 2 t_k into "as soft as the mattress".
         return _measurement(sequence, id, rho=rho, fit="stiff", **stats)
