@@ -31,6 +31,18 @@ def measurement_row(m: FootholdMeasurement, scenario, table) -> dict:
             "loaded_extension": m.loaded_extension, "peak_force": m.peak_force, "t_k": m.t_k}
 
 
+def classification_accuracy(rows, interior: bool = False) -> float:
+    """Rigid vs deformable over the accepted footfall rows, against the scenario's ground truth
+    at the footfall (rigid: rho = 0 by Check 3, or a stiffness score below 0.5); nan with none.
+    ``interior``: only footfalls whose foot disk lies on one kind of ground (``truth_border``
+    not true)."""
+    acc = [r for r in rows if r["accepted"] and not (interior and r["truth_border"] is True)]
+    if not acc:
+        return float("nan")
+    right = sum((r["rho"] < 0.5) == bool(r["truth_rigid"]) for r in acc)
+    return right / len(acc)
+
+
 @dataclasses.dataclass
 class StanceInterval:
     leg: int
@@ -110,14 +122,8 @@ class FootfallLog:
         return hit / len(stances)
 
     def classification_accuracy(self, interior: bool = False) -> float:
-        """Rigid vs deformable over accepted footfalls, against the scenario's ground truth at
-        the footfall (rigid: rho = 0 by Check 3, or a stiffness score below 0.5). ``interior``:
-        only footfalls whose foot disk lies on one kind of ground (``truth_border`` false)."""
-        acc = [r for r in self.rows if r["accepted"] and not (interior and r["truth_border"] is True)]
-        if not acc:
-            return float("nan")
-        right = sum((r["rho"] < 0.5) == bool(r["truth_rigid"]) for r in acc)
-        return right / len(acc)
+        """:func:`classification_accuracy` of this log's rows."""
+        return classification_accuracy(self.rows, interior)
 
     def summary(self, after: float = 0.0) -> dict:
         acc = [r for r in self.rows if r["accepted"]]

@@ -162,15 +162,14 @@ def footfall_arrays(rows) -> dict:
 def classification(rows) -> dict:
     """Rigid vs deformable over the accepted footfalls against the ground truth at the
     footfall (rho < 0.5 reads rigid), and the scores by material."""
+    from tercap_drake.runs.footfall_log import classification_accuracy
     acc = [r for r in rows if r["accepted"]]
-    right = [(r["rho"] < 0.5) == bool(r["truth_rigid"]) for r in acc]
-    interior = [ok for ok, r in zip(right, acc) if r["truth_border"] is not True]
     by = {}
     for r in acc:
         by.setdefault(r["truth_material"], []).append(r["rho"])
-    return {"footfalls": len(rows), "accepted": len(acc), "accuracy": float(np.mean(right)) if right else math.nan,
-            "accuracy_interior": float(np.mean(interior)) if interior else math.nan,
-            "border": len(acc) - len(interior), "rho_by_material": {k: np.array(v) for k, v in by.items()}}
+    return {"footfalls": len(rows), "accepted": len(acc), "accuracy": classification_accuracy(rows),
+            "accuracy_interior": classification_accuracy(rows, interior=True),
+            "border": sum(r["truth_border"] is True for r in acc), "rho_by_material": {k: np.array(v) for k, v in by.items()}}
 
 
 # --------------------------------------------------------------------------- maps

@@ -177,6 +177,7 @@ def _physics_rows(job: Job, sc, budget: float) -> list[dict]:
     from tercap_drake.mapping.map_scoring import score_map
     from tercap_drake.robot import scenario as scn
     from tercap_drake.runs.exploration import run_explore, walked_m
+    from tercap_drake.runs.footfall_log import classification_accuracy
     study = job.study
     config = copy.deepcopy(study.run_config())
     pc = config.planner
@@ -191,12 +192,11 @@ def _physics_rows(job: Job, sc, budget: float) -> list[dict]:
     def row(mark, dist, smap, footfalls, efsm) -> dict:
         mean, std = np.asarray(smap.mean, float), np.asarray(smap.std, float)
         s = score_map(mean, truth, mask=np.ones(mean.shape, bool))
-        acc = [f for f in footfalls if f["accepted"]]
-        right = sum((f["rho"] < 0.5) == bool(f["truth_rigid"]) for f in acc)
         return {"checkpoint_m": mark, "distance_m": dist, "recall": s["recall"], "rmse": s["rmse"],
                 "iou_stiff": s["iou_stiff"], "false_positive_blobs": s["false_positive_blobs"],
-                "footholds": len(footfalls), **map_metrics(mean, std, truth), "accepted": len(acc),
-                "classification_accuracy": right / len(acc) if acc else math.nan, "efsm_complete_fraction": efsm}
+                "footholds": len(footfalls), **map_metrics(mean, std, truth),
+                "accepted": sum(bool(f["accepted"]) for f in footfalls),
+                "classification_accuracy": classification_accuracy(footfalls), "efsm_complete_fraction": efsm}
 
     def progress(run):
         d = walked_m(run)
