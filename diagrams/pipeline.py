@@ -339,13 +339,14 @@ def AddFixedPath(pipe: Pipeline, path) -> None:
 
 def AddMapping(pipe: Pipeline, config, grid):
     """The GP stiffness mapper fed by the stiffness extractor (and, with Meshcat, its heat map)."""
-    from tercap_drake.mapping.mapper import GpStiffnessMapper
+    from tercap_drake.mapping.mapper import GpStiffnessMapper, StiffnessMapVisualizer
     b = pipe.builder
     pipe.mapper = b.AddNamedSystem("gp_mapper", GpStiffnessMapper(config, grid))
     b.Connect(pipe.extractor.GetOutputPort("foothold_measurements"), pipe.mapper.GetInputPort("foothold_measurements"))
     if pipe.meshcat is not None:
-        from tercap_drake.runs.meshcat_markers import translucent_map_visualizer
-        vis = pipe.map_visualizer = b.AddNamedSystem("map_visualizer", translucent_map_visualizer(pipe.meshcat))
+        from tercap_drake.runs.meshcat_markers import MAP_MEAN_OPACITY
+        vis = pipe.map_visualizer = b.AddNamedSystem(
+            "map_visualizer", StiffnessMapVisualizer(pipe.meshcat, mean_opacity=MAP_MEAN_OPACITY))
         b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), vis.GetInputPort("stiffness_map"))
     return pipe.mapper
 

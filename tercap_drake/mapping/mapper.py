@@ -151,12 +151,22 @@ def _colors(values, vmin, vmax, cmap):
     return np.asfortranarray(np.repeat(rgba[:, :3], 4, axis=0).T)
 
 
+def std_panel_offset(x) -> float:
+    """How far [m] in x the standard-deviation panel is drawn beside the map whose cell centres
+    are ``x``: one map width (cell edges included) plus 0.3 m."""
+    x = np.asarray(x)
+    return float((x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3)
+
+
 def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiffness_map",
                        z: float = 0.003, show_std: bool = True, std_offset: float | None = None,
-                       cmap: str = "viridis", std_max: float = 1.0, std_cmap: str = "magma") -> None:
+                       cmap: str = "viridis", std_max: float = 1.0, std_cmap: str = "magma",
+                       mean_opacity: float = 1.0) -> None:
     """Draw ``smap.mean`` (0..1, ``cmap``) as coloured tiles at height ``z`` under ``path/mean`` and,
     with ``show_std``, ``smap.std`` (0..std_max, ``std_cmap``: map.png's colours) under ``path/std`` shifted ``std_offset`` in x (by
-    default one map width plus 0.3 m). Each call replaces the meshes (SetTriangleColorMesh, a
+    default :func:`std_panel_offset`). ``mean_opacity`` < 1 makes the mean layer see-through (it lies
+    over the arena, whose planks should show; the std panel stays opaque; Meshcat's ``opacity``
+    property, set after the mesh: a new mesh is opaque). Each call replaces the meshes (SetTriangleColorMesh, a
     SetObject), so it can be called repeatedly; the current meshes are part of
     ``meshcat.StaticHtml()``. A Meshcat recording animates transforms and properties only, so in a
     replay page this layer is the last map drawn; :meth:`StiffnessMapVisualizer.record` keys the
@@ -164,9 +174,11 @@ def draw_stiffness_map(meshcat: Meshcat, smap: StiffnessMap, path: str = "/stiff
     x, y = np.asarray(smap.x), np.asarray(smap.y)
     verts, faces = _tile_mesh(x, y, z)
     meshcat.SetTriangleColorMesh(f"{path}/mean", verts, faces, _colors(smap.mean, 0.0, 1.0, cmap))
+    if mean_opacity < 1.0:
+        meshcat.SetProperty(f"{path}/mean", "opacity", float(mean_opacity))
     if show_std:
         if std_offset is None:
-            std_offset = (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3
+            std_offset = std_panel_offset(x)
         shifted = verts.copy(order="F")
         shifted[0] += std_offset
         meshcat.SetTriangleColorMesh(f"{path}/std", shifted, faces, _colors(smap.std, 0.0, std_max, std_cmap))
@@ -247,7 +259,7 @@ class StiffnessMapVisualizer(LeafSystem):
         if kw.get("show_std", True):
             offset = kw.get("std_offset")
             shifted = verts.copy(order="F")
-            shifted[0] += (x[-1] - x[0]) + 2 * (x[1] - x[0]) + 0.3 if offset is None else offset
+            shifted[0] += std_panel_offset(x) if offset is None else offset
             layers.append(("std", shifted, smap.std, kw.get("std_max", 1.0), kw.get("std_cmap", "magma")))
         k = len(self.recorded)
         frame = anim.frame(t)
@@ -257,6 +269,8 @@ class StiffnessMapVisualizer(LeafSystem):
         for name, V, values, vmax, cmap in layers:
             node = f"{self.path}/replay/v{k}/{name}"
             self.meshcat.SetTriangleColorMesh(node, V, faces, _vertex_colors(values, stride, 0.0, vmax, cmap))
+            if name == "mean" and kw.get("mean_opacity", 1.0) < 1.0:
+                self.meshcat.SetProperty(node, "opacity", float(kw["mean_opacity"]))
         node = f"{self.path}/replay/v{k}"
         self.meshcat.SetProperty(node, "visible", False)  # live viewers keep the live layer only
         anim.SetProperty(0, node, "visible", False)

@@ -87,11 +87,12 @@ class PathMarkers:
 def map_panels_x(scenario, std_panel: bool = True) -> tuple[float, float]:
     """The x range (m) the map covers in Meshcat: its mean layer over the arena's map grid (the
     arena and its margin) and, with ``std_panel``, the standard-deviation panel beside it, shifted
-    as ``mapping.mapper.draw_stiffness_map`` does by default (one map width plus 0.3 m)."""
+    as ``mapping.mapper.draw_stiffness_map`` does by default (``std_panel_offset``)."""
+    from tercap_drake.mapping.mapper import std_panel_offset
     from tercap_drake.robot.scenario import map_grid
     x = np.asarray(map_grid(scenario).x)
     res = x[1] - x[0]
-    offset = (x[-1] - x[0]) + 2 * res + 0.3 if std_panel else 0.0
+    offset = std_panel_offset(x) if std_panel else 0.0
     return float(x[0] - res / 2), float(x[-1] + res / 2 + offset)
 
 
@@ -135,29 +136,6 @@ def outline_rigid_patches(meshcat, scenario, prefix: str = "/rigid_patches", wid
 #: Opacity of the map's mean layer in Meshcat: it lies over the arena, whose planks and other
 #: rigid patches must show through it.
 MAP_MEAN_OPACITY = 0.55
-
-
-def translucent_map_visualizer(meshcat, opacity: float = MAP_MEAN_OPACITY, **kw):
-    """A ``mapping.mapper.StiffnessMapVisualizer`` whose mean layer (live and every version keyed
-    into a recording) is drawn with ``opacity`` (Meshcat's ``opacity`` property, set after each
-    mesh is made: a new mesh is opaque), so the arena under it stays visible; the standard-
-    deviation panel beside the arena stays opaque."""
-    from tercap_drake.mapping.mapper import StiffnessMapVisualizer
-
-    class TranslucentMapVisualizer(StiffnessMapVisualizer):
-        def _publish(self, context):
-            drawn = self.draw_count
-            super()._publish(context)
-            if self.draw_count != drawn:
-                meshcat.SetProperty(f"{self.path}/mean", "opacity", opacity)
-
-        def record(self, smap, t, force=False):
-            keyed = super().record(smap, t, force)
-            if keyed:
-                meshcat.SetProperty(f"{self.path}/replay/v{len(self.recorded) - 1}/mean", "opacity", opacity)
-            return keyed
-
-    return TranslucentMapVisualizer(meshcat, **kw)
 
 
 def _gradient(colors) -> str:
