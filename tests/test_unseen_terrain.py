@@ -213,3 +213,60 @@ def test_unseen_terrain_benchmark_summary_and_table():
     table = bench.table([row, {"seed": 103, "scenario": "physics_103", "error": "boom"}])
     assert "| physics_101 | 3.90 x 3.20 | foam 15.8 cm | 2 | 1.2 cm foam, 2.3 cm mattress | 2 of 2 | 0 (1) | 0.60 | 14.0 |" in table
     assert "physics_103 | error: boom" in table
+
+
+def _bench(name):
+    import importlib.util
+    import pathlib
+    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _synthetic_run(tmp_path, scenario, readings):
+    """A run directory as tercap explore writes it, with the given (leg, x, y, rho) readings."""
+    import csv
+    import json
+
+    from tercap_drake.run_config import default_config_yaml
+    from tercap_drake.runs.records import FOOTFALL_COLUMNS
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    (tmp_path / "metrics.json").write_text(json.dumps({"scenario": scenario}))
+    (tmp_path / "config.yaml").write_text(default_config_yaml())
+    with open(tmp_path / "footfalls.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, FOOTFALL_COLUMNS)
+        w.writeheader()
+        for i, (leg, x, y, rho) in enumerate(readings):
+            w.writerow({"time": i, "leg": leg, "x": x, "y": y, "rho": rho, "accepted": 1})
+    return tmp_path
+
+
+def test_map_resolution_benchmark_scores_variants_and_the_contact_patch_oracle(tmp_path):
+    """benchmarks/map_resolution.py on footfalls read from the ground truth of a built-in arena:
+    every variant finds every object; readings called rigid just off a plate's edge (a foot
+    straddling it) are the ones the oracle moves, and moving them can only sharpen the map."""
+    bench = _bench("map_resolution")
+    sc = scn.load_scenario("majority_mattress")
+    truth = scn.ground_truth(sc)
+    W, H = sc.arena.size
+    xs, ys = np.arange(0.1, W, 0.12), np.arange(0.1, H, 0.12)
+    readings = []
+    for k, (x, y) in enumerate((x, y) for x in xs for y in ys):
+        ix, iy = np.argmin(abs(truth.grid.x - x)), np.argmin(abs(truth.grid.y - y))
+        readings.append((k % 6, x, y, 0.1 if truth.stiff[iy, ix] else 1.0))
+    clean = bench.measure(_synthetic_run(tmp_path / "clean", "majority_mattress", readings))
+    assert clean["variants"]["oracle_contact_patch"]["readings_moved"] == 0
+    assert all(v["recall"] == 1.0 for v in clean["variants"].values())
+    assert 0.5 < clean["variants"]["run"]["iou_stiff_walked"] <= 1.0
+    # rigid calls 2 cm outside the right edge of every stiff region, on soft ground
+    stiff = truth.stiff
+    edge = np.argwhere(stiff[:, :-1] & ~stiff[:, 1:])[::3]
+    extra = [(0, truth.grid.x[j] + 0.025 + 0.02, truth.grid.y[i], 0.1) for i, j in edge]
+    assert extra
+    straddled = bench.measure(_synthetic_run(tmp_path / "straddle", "majority_mattress", readings + extra))
+    v = straddled["variants"]
+    assert v["oracle_contact_patch"]["readings_moved"] == len(extra)
+    assert v["oracle_contact_patch"]["iou_stiff_walked"] > v["run"]["iou_stiff_walked"]
+    assert straddled["footfalls_on_stiff_ground"] == clean["footfalls_on_stiff_ground"]
