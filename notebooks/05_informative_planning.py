@@ -108,34 +108,35 @@ nb.show(fig, "05_cmaes_candidates")
 # ## 2. Closed-loop exploration with physics (Fig 33)
 
 # %%
-recorded_map, recorded_metrics = nb.data_dir() / "explore_map.npz", nb.data_dir() / "explore_metrics.json"
 from tercap_drake.runs.exploration import with_budget  # noqa: E402
 
 explore_config = with_budget(RunConfig().validate(), sc)   # the default budget: a share of the lawnmower
 ep = explore_config.planner
 print(f"exploration: planner {ep.kind}, distance budget {ep.planner.distance_budget:.1f} m, seed {ep.planner.seed}, "
       f"worker {ep.worker}, latency {ep.latency_s} s of simulated time")
-if SHORT:
-    ex = json.loads(nb.data_file(recorded_metrics.name).read_text())
-    ex_map = read_map_npz(nb.data_file(recorded_map.name))
-    print(f"recorded exploration {recorded_metrics.name}, {recorded_map.name}")
-else:
+if not SHORT:   # full mode: run it, and make it the recorded run that short mode shows
     from tercap_drake.runs.exploration import run_explore
     out = nb.runs_dir() / "explore"
     res = run_explore(sc, explore_config, out_dir=out)
-    ex, ex_map = res.metrics, res.stiffness_map
-    print(f"explored in {ex['sim_time_s']:.0f} s simulated, {ex['wall_time_s']:.0f} s wall; outputs in {out}")
-    if recorded_map.is_file():
-        old = read_map_npz(recorded_map)
-        same = np.array_equal(np.asarray(old.mean), np.asarray(ex_map.mean)) and old.n_obs == ex_map.n_obs
-        print("  the same map as the recorded" if same else "  a different map from the recorded", recorded_map.name)
+    print(f"explored in {res.metrics['sim_time_s']:.0f} s simulated, {res.metrics['wall_time_s']:.0f} s wall; "
+          f"outputs in {out}; recorded as {', '.join(p.name for p in nb.record_exploration(out))}")
+rec = nb.EXPLORE_RECORD
+ex = json.loads(nb.data_file(rec["metrics.json"]).read_text())
+ex_map = read_map_npz(nb.data_file(rec["map.npz"]))
+ex_rows = nb.read_footfall_rows(nb.data_file(rec["footfalls.csv"]))
+ex_path = nb.read_path(nb.data_file(nb.EXPLORE_PATH))
+if SHORT:
+    print(f"recorded exploration: {', '.join(rec.values())}, {nb.EXPLORE_PATH}")
 keys = ("planner", "seed", "distance_walked_m", "paths_planned", "footfalls", "accepted", "recall",
         "false_positive_blobs", "iou_stiff", "rmse", "efsm_complete_fraction", "classification_accuracy")
 for k in keys:
     print(f"  {k:24s} {ex[k]:.3f}" if isinstance(ex[k], float) else f"  {k:24s} {ex[k]}")
 
 fig, axes = plt.subplots(1, 3, figsize=(16, 5), layout="constrained")
-images = nb.draw_map_row(axes, ex_map, scn.ground_truth(sc).rho)
+images = nb.draw_map_row(axes, ex_map, scn.ground_truth(sc).rho, ex_rows, path_xy=ex_path[:, 1:])
+axes[0].plot([], [], color="#c0004e", lw=1.0, label="walked path")
+axes[0].scatter([], [], c="0.5", s=8, edgecolors="k", linewidths=0.3, label="accepted footfall (colour: its rho)")
+fig.legend(*axes[0].get_legend_handles_labels(), fontsize=9, loc="outside lower center", ncols=2)
 for o in ex["objects"]:
     axes[1].annotate("found" if o["found"] else "missed", o["center"], color="w" if o["found"] else "r",
                      ha="center", va="center", fontsize=9, weight="bold")

@@ -48,3 +48,29 @@ def test_notebook_runs_in_short_mode(name, tmp_path, monkeypatch):
     assert figures, "the notebook saved no figure"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors
+
+
+def test_record_exploration_copies_the_run_and_thins_its_path(tmp_path):
+    """Notebook 05's full mode makes its exploration the recorded run of short mode: map,
+    metrics and footfalls copied, the trajectory thinned to one sample per 0.25 s (the last
+    kept); a folder that is not a finished exploration is refused, naming what is missing."""
+    import numpy as np
+
+    from tercap_drake.runs import notebooks as nb
+    run, dest = tmp_path / "run", tmp_path / "data"
+    run.mkdir()
+    dest.mkdir()
+    with pytest.raises(FileNotFoundError, match="map.npz, metrics.json, footfalls.csv, trajectory.csv"):
+        nb.record_exploration(run, dest)
+    for name in nb.EXPLORE_RECORD:
+        (run / name).write_text(name)
+    t = np.round(np.arange(1, 101) * 0.02, 2)      # 0.02 .. 2.0 s
+    with open(run / "trajectory.csv", "w") as f:
+        f.write("time,x,y,z\n" + "".join(f"{ti},{ti * 0.1},{-ti},0.2\n" for ti in t))
+    written = nb.record_exploration(run, dest)
+    assert sorted(p.name for p in written) == sorted([*nb.EXPLORE_RECORD.values(), nb.EXPLORE_PATH])
+    assert (dest / "explore_metrics.json").read_text() == "metrics.json"
+    path = nb.read_path(dest / nb.EXPLORE_PATH)
+    assert path[0, 0] == 0.02 and path[-1, 0] == 2.0
+    assert np.all(np.diff(np.floor(path[:-1, 0] / 0.25)) == 1)   # one sample per 0.25 s bin
+    assert np.allclose(path[:, 1], 0.1 * path[:, 0]) and np.allclose(path[:, 2], -path[:, 0])

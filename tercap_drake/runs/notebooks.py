@@ -294,22 +294,81 @@ def map_extent(smap) -> tuple:
     return (x[0] - hx, x[-1] + hx, y[0] - hy, y[-1] + hy)
 
 
-def draw_map_row(axes, smap, truth_rho, rows=None, std_max: float = 1.0, label: str = ""):
+def draw_map_row(axes, smap, truth_rho, rows=None, std_max: float = 1.0, label: str = "", path_xy=None):
     """Three panels on ``axes``: ground truth rho | predicted mean | predicted std (as
     ``map_io.plot_map_png`` draws them, thesis Figs 28 and 30), the accepted footfalls of
-    ``rows`` over the first two, coloured by their score. Returns the images (for colour bars)."""
+    ``rows`` over the first two, coloured by their score (on the std panel, where colour is the
+    std, as small dots), and the walked path ``path_xy`` (n x 2) over all three. Returns the
+    images (for colour bars)."""
     ext = map_extent(smap)
     panels = (("ground truth", truth_rho, 1.0), ("predicted mean", smap.mean, 1.0), ("predicted std", smap.std, std_max))
+    acc = [r for r in rows if r["accepted"] and math.isfinite(r["rho"])] if rows is not None else []
     images = []
     for ax, (name, img, hi) in zip(axes, panels):
         images.append(ax.imshow(np.asarray(img), origin="lower", extent=ext, vmin=0.0, vmax=hi, cmap="viridis",
                                 interpolation="nearest"))
-        if rows is not None and name != "predicted std":
-            acc = [r for r in rows if r["accepted"] and math.isfinite(r["rho"])]
+        if path_xy is not None:
+            draw_path(ax, path_xy)
+        if acc and name != "predicted std":
             ax.scatter([r["x"] for r in acc], [r["y"] for r in acc], c=[r["rho"] for r in acc], cmap="viridis",
                        vmin=0.0, vmax=1.0, s=8, edgecolors="k", linewidths=0.3)
+        elif acc:
+            ax.scatter([r["x"] for r in acc], [r["y"] for r in acc], c="k", s=2, linewidths=0)
         ax.set_title(f"{label}: {name}" if label else name, fontsize=10)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal")
     return images
+
+
+def draw_path(ax, xy, label: str | None = None) -> None:
+    """The walked path (n x 2) as a thin dark line with a light outline: visible on every colour
+    of the viridis maps, yellow included."""
+    import matplotlib.patheffects as pe
+    xy = np.asarray(xy, float)
+    ax.plot(xy[:, 0], xy[:, 1], color="#c0004e", lw=1.0, label=label,
+            path_effects=[pe.Stroke(linewidth=2.2, foreground="w", alpha=0.8), pe.Normal()])
+
+
+# --------------------------------------------------------------------------- the recorded exploration
+
+#: What short mode reads of the recorded ``tercap explore`` run (notebook 05), in ``data_dir()``.
+EXPLORE_RECORD = {"map.npz": "explore_map.npz", "metrics.json": "explore_metrics.json",
+                  "footfalls.csv": "explore_footfalls.csv"}
+EXPLORE_PATH = "explore_path.csv"
+
+
+def path_from_trajectory(trajectory_csv, every_s: float = 0.25) -> np.ndarray:
+    """(n, 3): time, x, y of a run's trajectory.csv (the chassis in M), one sample per
+    ``every_s`` of simulated time (the last sample kept)."""
+    with open(trajectory_csv, newline="") as f:
+        rows = [(float(r["time"]), float(r["x"]), float(r["y"])) for r in csv.DictReader(f)]
+    if not rows:
+        return np.zeros((0, 3))
+    a = np.array(rows)
+    keep = np.r_[True, np.diff(np.floor(a[:, 0] / every_s)) > 0]
+    keep[-1] = True
+    return a[keep]
+
+
+def read_path(path) -> np.ndarray:
+    """(n, 3) time, x, y from an ``explore_path.csv`` (see :func:`record_exploration`)."""
+    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return a.reshape(-1, 3)
+
+
+def record_exploration(out_dir, dest=None) -> list[pathlib.Path]:
+    """Make the exploration in ``out_dir`` (a ``tercap explore`` output) the recorded run short
+    mode shows: its map.npz, metrics.json and footfalls.csv, and its trajectory thinned to
+    ``explore_path.csv``, into ``dest`` (default :func:`data_dir`). Returns the files written."""
+    import shutil
+    out_dir, dest = pathlib.Path(out_dir), pathlib.Path(dest or data_dir())
+    missing = [n for n in (*EXPLORE_RECORD, "trajectory.csv") if not (out_dir / n).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{out_dir}: not a finished exploration (no {', '.join(missing)})")
+    written = []
+    for src, name in EXPLORE_RECORD.items():
+        written.append(pathlib.Path(shutil.copyfile(out_dir / src, dest / name)))
+    np.savetxt(dest / EXPLORE_PATH, path_from_trajectory(out_dir / "trajectory.csv"), delimiter=",",
+               header="time,x,y", comments="", fmt="%.4f")
+    return written + [dest / EXPLORE_PATH]
