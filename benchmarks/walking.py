@@ -11,7 +11,9 @@ previous contact defaults, all measured in the same run.
    4 ms, the foot and shank as Drake's tessellated sphere and cylinder at a 5 mm hint).
 
 ``python_share`` is the fraction of the closed loop's wall time not spent in the plant:
-``1 - wall(plant_only) / wall(closed_loop)`` (the Python stages and their glue). Each case runs
+``1 - wall(plant_only) / wall(closed_loop)`` (the Python stages and their glue);
+``planner_wait_share`` is the part of it the loop spent waiting for a replan still running in
+the planner's worker process (``planner_wait_s`` of ``tercap explore``'s metrics). Each case runs
 ``--repeats`` times, interleaved, and medians are reported (the machine's speed drifts).
 
     python benchmarks/walking.py --scenario majority_mattress > walking.json
@@ -55,8 +57,11 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_
     status = run.eval(run.pipe.planner, "planner_status")
     data = log[0].FindLog(run.simulator.get_context())
     rows = run.footfall_log.rows
+    pctx = run.pipe.planner.GetMyContextFromRoot(run.simulator.get_context())
     info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(rows),
-            "accepted": int(sum(r["accepted"] for r in rows))}
+            "accepted": int(sum(r["accepted"] for r in rows)),
+            "replan_s": [round(x, 3) for x in run.pipe.planner.replan_times(pctx)],
+            "planner_wait_s": float(sum(run.pipe.planner.wait_times(pctx)))}
     run.close()
     return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 
@@ -102,11 +107,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     runs = {"closed_loop": [], "plant_only": [], "reference_plant": []}
     walls = {k: [] for k in runs}
+    waits = []  # wall seconds the closed loop waited for its planner worker, per repeat
     for i in range(args.repeats):
         rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay,
                                                  config_path=args.config)
         runs["closed_loop"].append(rtf)
         walls["closed_loop"].append(wall)
+        waits.append(info["planner_wait_s"])
         for key, sim_cfg in (("plant_only", cfg.sim), ("reference_plant", reference_sim_config(cfg.sim))):
             r, w = plant_only(args.scenario, args.seconds, t, v, sim_cfg)
             runs[key].append(r)
@@ -122,6 +129,9 @@ def main(argv=None) -> int:
         "speedup_vs_reference": med["closed_loop"] / med["reference_plant"],
         "plant_speedup_vs_reference": med["plant_only"] / med["reference_plant"],
         "python_share": statistics.median(shares),
+        # of that share, the hand-overs that waited for a replan still running in the worker
+        # (none on a quiet machine: a replan, ~0.5 s, is shorter than the 1 s simulated latency)
+        "planner_wait_share": statistics.median(w / c for w, c in zip(waits, walls["closed_loop"])),
         "scenario": args.scenario,
         "sim_seconds": args.seconds,
         "walking_seconds": args.seconds - cfg.gait.start_delay,

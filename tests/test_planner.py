@@ -386,6 +386,36 @@ def test_a_slow_replan_on_the_wall_clock_never_holds_the_update():
     assert p.id == 1 and p.final and len(p.nodes) == 2
 
 
+def test_planner_wait_is_the_wall_time_a_simulated_hand_over_held_the_loop():
+    """clock 'sim': a hand-over due before the worker is done waits for it, and wait_times says
+    how long (the slow core sleeps 0.3 s; a ready one costs nothing)."""
+    import time as _time
+
+    from tercap_drake.planning.planner_system import PlannerSystem
+    from tercap_drake.planning.planner_worker import CoreSpec
+
+    class SleepyCore:
+        def __init__(self, sleep_s):
+            self.sleep_s = sleep_s
+
+        def next_path(self, smap, start, walked):
+            _time.sleep(self.sleep_s)
+            return np.array([start, [start[0] + 1.0, start[1], 0.0]]), True
+
+    waits = {}
+    for sleep_s in (0.3, 0.0):
+        spec = CoreSpec("custom", None, (4.6, 4.6), (0.6, 0.6, 0.0), factory=lambda s=sleep_s: SleepyCore(s))
+        system = PlannerSystem(spec, PlannerSystemConfig(worker="thread", latency_s=0.0), clock="sim")
+        ctx = system.CreateDefaultContext()
+        system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([0.6, 0.6, 0.2]))
+        system.GetInputPort("path_progress").FixValue(ctx, [-1.0, 0.0, 0.0])
+        system.ExecuteForcedEvents(ctx)
+        assert system.GetOutputPort("path").Eval(ctx).id == 1   # handed over in the same update
+        waits[sleep_s] = system.wait_times(ctx)
+        assert len(waits[sleep_s]) == len(system.replan_times(ctx)) == 1
+    assert waits[0.3][0] >= 0.25 and waits[0.0][0] < 0.2
+
+
 def _observed_along(sc, xs, y, gp):
     """A map of the scenario with every leg's readings along the line y from xs[0] to xs[1]."""
     m = StiffnessGpMap(gp, scn.map_grid(sc))

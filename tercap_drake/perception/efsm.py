@@ -60,6 +60,7 @@ messages are frozen. The leg phases live in discrete state and drive the ``phase
 """
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -245,11 +246,13 @@ class FootfallRecorder:
 
 
 def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
-              opposite=_OPPOSITE):
+              opposite=_OPPOSITE, bad=None):
     """Step the phases and record: returns ``(new_phase, finished sequences)``; mutates
     ``recorder``. ``p_MF`` and ``F_B`` are 18-vectors (6x3 leg-major); a leg whose values are
-    not finite is missing feedback (module docstring)."""
-    bad = nonfinite_legs(p_MF, F_B)
+    not finite is missing feedback (module docstring). ``bad``: those legs, when the caller has
+    found them already (:func:`nonfinite_legs`)."""
+    if bad is None:
+        bad = nonfinite_legs(p_MF, F_B)
     for i in bad:
         recorder.spoil(i, t, int(phase[i]))
     new, landed, ended, missed = efsm_step(phase, contact, opposite)
@@ -272,6 +275,8 @@ def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
 
 def nonfinite_legs(p_MF, F_B) -> tuple:
     """The legs whose foot position or force holds a NaN or an infinity."""
+    if math.isfinite(float(np.sum(p_MF)) + float(np.sum(F_B))):  # every tick but a burst: one check
+        return ()
     ok = np.isfinite(np.reshape(p_MF, (NUM_LEGS, 3))).all(axis=1) & np.isfinite(np.reshape(F_B, (NUM_LEGS, 3))).all(axis=1)
     return tuple(int(i) for i in np.flatnonzero(~ok))
 
@@ -318,11 +323,12 @@ class EndEffectorStateMachine(LeafSystem):
         memory = context.get_abstract_state(self._memory).get_value()
         recorder = memory.recorder.__deepcopy__(None)
         p_MF, F_B = self._p_MF.Eval(context), self._F_B.Eval(context)
+        bad = nonfinite_legs(p_MF, F_B)
         phase, finished = efsm_tick(
             context.get_discrete_state(self._phase).value(), recorder, context.get_time(),
-            self._contact.Eval(context), p_MF, F_B, self._opposite)
+            self._contact.Eval(context), p_MF, F_B, self._opposite, bad)
         outbox = push_outbox(memory.outbox, finished, self.config.outbox_length) if finished else memory.outbox
-        nonfinite = memory.nonfinite + (not (np.all(np.isfinite(p_MF)) and np.all(np.isfinite(F_B))))
+        nonfinite = memory.nonfinite + bool(bad)
         state.get_mutable_discrete_state(self._phase).SetFromVector(phase.astype(float))
         state.get_mutable_abstract_state(self._memory).set_value(_Memory(recorder, outbox, nonfinite))
 

@@ -36,6 +36,7 @@ context).
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -80,6 +81,7 @@ class _CoreHolder(Shared):
         self.replanner, self.last_path = replanner, None
         self.pending = None        # (due time, future) of the request in flight
         self.replan_s: list[float] = []   # wall seconds each replan took in its worker
+        self.wait_s: list[float] = []     # wall seconds the simulation waited at each hand-over
 
     @property
     def core(self):
@@ -130,6 +132,12 @@ class PlannerSystem(LeafSystem):
         h = context.get_abstract_state(self._mem).get_value().holder
         return list(h.replan_s) if h is not None else []
 
+    def wait_times(self, context) -> list[float]:
+        """Wall seconds the loop waited for the worker at each hand-over (``clock="sim"``: the
+        replan took longer than ``latency_s`` of simulated time did; 0 when it was ready)."""
+        h = context.get_abstract_state(self._mem).get_value().holder
+        return list(h.wait_s) if h is not None else []
+
     def _consumed(self, context, mem: _PlannerMemory, xy) -> bool:
         if not mem.path.nodes:
             return True
@@ -170,7 +178,9 @@ class PlannerSystem(LeafSystem):
                 due, future = holder.pending
                 ready = context.get_time() >= due - 1e-9 if self.clock == "sim" else future.done()
                 if ready:
+                    t0 = time.perf_counter()
                     out, seconds = future.result()  # (the simulation waits here for a slow worker)
+                    holder.wait_s.append(time.perf_counter() - t0)
                     holder.replan_s.append(seconds)
                     nodes, final = out if out is not None else (np.array([[x, y, yaw]]), True)
                     path = Path.from_array(nodes, id=path.id + 1, final=bool(final))

@@ -92,13 +92,14 @@ def run_explore(scenario, config, *, duration: float | None = None, meshcat=None
     run.advance(progress)
     smap = run.stiffness_map()
     status = run.eval(run.pipe.planner, "planner_status")
+    pctx = run.pipe.planner.GetMyContextFromRoot(run.simulator.get_context())
     pc = config.planner
     metrics = {
         "scenario": scenario.name, "planner": pc.kind, "seed": pc.planner.seed,
         "distance_walked_m": float(status[0]), "distance_budget_m": pc.planner.distance_budget,
         "paths_planned": int(status[1]), "planner_finished": bool(status[2] > 0.5),
-        "replan_s_max": max(run.pipe.planner.replan_times(run.pipe.planner.GetMyContextFromRoot(
-            run.simulator.get_context())), default=0.0),
+        "replan_s_max": max(run.pipe.planner.replan_times(pctx), default=0.0),
+        "planner_wait_s": float(sum(run.pipe.planner.wait_times(pctx))),
         "map_observations": int(smap.n_obs),
     }
     metrics.update(run.base_metrics())
