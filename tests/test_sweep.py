@@ -205,8 +205,9 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
         assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",
                      "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
                      "--out", str(out)]) == 0
-    assert [s[0] for s in seen] == ["physics_5", "physics_5"]
-    for (_, config, out_dir, replay), seed in zip(seen, (1, 2)):
+    # greedy draws nothing at random: its one physics run (seed 1) stands for both seeds
+    assert [s[0] for s in seen] == ["physics_5"]
+    for (_, config, out_dir, replay), seed in zip(seen, (1,)):
         assert config.mapping.noise == 0.3 and config.planner.kind == "greedy" and config.planner.planner.seed == seed
         assert config.planner.worker == "inline" and replay is None
         assert out_dir == (out / "runs" / f"arena0_greedy_seed{seed}").resolve()
@@ -215,6 +216,8 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
                 scenario_catalog.load_scenario("physics_5")))
     rows = _rows(out / "sweep.csv")
     assert len(rows) == 4 and {r["distance_m"] for r in rows} == {"0.4"}
+    assert [r["seed"] for r in rows] == ["1", "1", "2", "2"]
+    assert [dict(r, seed="") for r in rows[:2]] == [dict(r, seed="") for r in rows[2:]]
     assert {(r["accepted"], r["classification_accuracy"], r["efsm_complete_fraction"], r["realtime_factor"])
             for r in rows} == {("2", "0.5", "0.75", "0.5")}
     assert "arena 0, greedy, seed 1: the robot fell at t = 9.0 s" in caplog.text
@@ -224,7 +227,13 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
     assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",
                  "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
                  "--resume", "--out", str(out)]) == 0
-    assert len(seen) == 2 and _rows(out / "sweep.csv") == rows
+    assert len(seen) == 1 and _rows(out / "sweep.csv") == rows
+    # a file holding only seed 1's rows (cut right after them): --resume writes the copies, runs nothing
+    (out / "sweep.csv").write_text("\n".join((out / "sweep.csv").read_text().splitlines()[:3]) + "\n")
+    assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",
+                 "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
+                 "--resume", "--out", str(out)]) == 0
+    assert len(seen) == 1 and _rows(out / "sweep.csv") == rows
 
 
 def test_physics_with_the_process_planner_worker_is_a_usage_error(tmp_path, capsys):

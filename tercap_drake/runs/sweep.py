@@ -38,6 +38,13 @@ from tercap_drake.runs.sweep_analysis import (  # noqa: F401  (the summary and f
 
 _log = logging.getLogger("tercap.sweep")
 
+#: Planners whose physics run does not depend on the sweep's seed, which seeds only the planner
+#: (the greedy planner and the lawnmower draw nothing at random, and the simulation is
+#: deterministic): with ``--physics`` they run seed 1 only and its rows are written for every
+#: seed (measured: their seed-2 runs repeated seed 1 to the last digit). The measurement model
+#: draws its readings with the seed, so there every seed runs.
+SEED_FREE_PHYSICS = ("greedy", "lawnmower")
+
 #: the columns of sweep.csv (the first fourteen are those of the first version: scripts read them)
 COLUMNS = OLD_COLUMNS + METRIC_COLUMNS + PERCEPTION_COLUMNS
 
@@ -80,7 +87,18 @@ class Study:
         return self.config if self.config is not None else RunConfig().validate()
 
     def jobs(self) -> list["Job"]:
-        return [Job(a, p, s, self) for a in self.arenas for s in range(1, self.seeds + 1) for p in self.planners]
+        """Every (arena, planner, seed) to run: with ``physics``, a :data:`SEED_FREE_PHYSICS`
+        planner runs seed 1 only (its rows stand for every seed, :meth:`seeds_of`)."""
+        return [Job(a, p, s, self) for a in self.arenas for s in range(1, self.seeds + 1) for p in self.planners
+                if s == 1 or not self.seed_free(p)]
+
+    def seed_free(self, planner: str) -> bool:
+        return self.physics and planner in SEED_FREE_PHYSICS
+
+    def seeds_of(self, planner: str, seed: int) -> tuple:
+        """The seeds whose rows a run of ``planner`` with ``seed`` gives: its own, or every seed
+        for a seed-free one."""
+        return tuple(range(1, self.seeds + 1)) if self.seed_free(planner) else (seed,)
 
 
 class Job(NamedTuple):
@@ -479,11 +497,30 @@ def run_study(study: Study, out: pathlib.Path, *, resume: bool = False, backend:
     if done:
         print(f"resume: {len(done)} runs already complete in {out / 'sweep.csv'}, "
               f"{sum(j[:3] not in done for j in jobs)} to run")
+    # a seed-free run done before, whose other seeds' rows are not there yet: written below
+    copy_only = [j for j in jobs if j[:3] in done
+                 and any((j.arena, j.planner, s) not in done for s in study.seeds_of(j.planner, j.seed))]
     jobs = [j for j in jobs if j[:3] not in done]
     bar = SimProgress(len(jobs), "sweep" + (" (physics)" if study.physics else ""), unit="runs")
+
+    def for_every_seed(result):
+        """A run's rows, and their copies for the other seeds it stands for (not yet written)."""
+        if not result:
+            return result
+        a, p, own = result[0]["arena"], result[0]["planner"], result[0]["seed"]
+        return [dict(r, seed=s) for s in study.seeds_of(p, own) for r in result
+                if s == own or (a, p, s) not in done]
+
     try:
         with CsvRecorder(out / "sweep.csv", COLUMNS, append=resume) as csv:
+            for job in copy_only:
+                own = [r for r in rows if (r["arena"], r["planner"], r["seed"]) == job[:3]]
+                copies = [r for r in for_every_seed(own) if r["seed"] != job.seed]
+                for row in copies:
+                    csv.write(row)
+                rows.extend(copies)
             for result in results(jobs, backend, workers, scheduler):
+                result = for_every_seed(result)
                 for row in result:
                     csv.write(row)
                 rows.extend(result)
