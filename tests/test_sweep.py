@@ -228,6 +228,13 @@ def test_physics_jobs_get_the_study_config_and_report_a_failed_run(tmp_path, mon
                  "--budget-frac", "0.2", "--checkpoints", "2", "--workers", "1", "--set", "mapping.noise=0.3",
                  "--resume", "--out", str(out)]) == 0
     assert len(seen) == 1 and _rows(out / "sweep.csv") == rows
+    # --summarise of a shard without its summary.json still titles the figure as physics
+    flags = []
+    (out / "summary.json").unlink()
+    with monkeypatch.context() as m:
+        m.setattr(sweep, "plot", lambda rows, path, physics=False: flags.append(physics))
+        assert main(["sweep", "--summarise", str(out), "--out", str(tmp_path / "merged")]) == 0
+    assert flags == [True]
     # a file holding only seed 1's rows (cut right after them): --resume writes the copies, runs nothing
     (out / "sweep.csv").write_text("\n".join((out / "sweep.csv").read_text().splitlines()[:3]) + "\n")
     assert main(["sweep", "--physics", "--scenario-files", "physics_5", "--planners", "greedy", "--seeds", "2",

@@ -464,7 +464,10 @@ def report(rows: list[dict], out: pathlib.Path, extra: dict) -> dict:
     summary = summarise(rows)
     summary.update(extra)
     write_json(out / "summary.json", summary)
-    plot(rows, out / "recall_vs_distance.png", physics=extra.get("physics") is True)
+    physics = extra.get("physics")
+    if not isinstance(physics, bool):  # shards without a summary.json: physics rows have a realtime factor
+        physics = any(math.isfinite(float(r.get("realtime_factor", math.nan))) for r in rows)
+    plot(rows, out / "recall_vs_distance.png", physics=physics)
     for p, e in summary["planners"].items():
         print(f"  {p:10s} runs {e['runs']:3d}  recall median {e['recall']['median']:.3f} "
               f"(IQR {e['recall']['q25']:.3f}-{e['recall']['q75']:.3f}, mean {e['recall']['mean']:.3f})  "
