@@ -351,14 +351,16 @@ def AddMapping(pipe: Pipeline, config, grid):
     return pipe.mapper
 
 
-def AddPlanner(pipe: Pipeline, scenario, config, gait_config, mapping_config, *, clock: str = "sim"):
+def AddPlanner(pipe: Pipeline, scenario, config, gait_config, mapping_config, *, clock: str = "sim",
+               replanner=None):
     """A planner (CMA-ES, adaptive, lawnmower or waypoints) closing the loop from the map to the
     gait; ``clock``: ``sim`` hands a replan over after ``config.latency_s`` of simulated time,
-    ``wall`` (the robot) as soon as it is ready."""
+    ``wall`` (the robot) as soon as it is ready. ``replanner``: its worker, started ahead
+    (``planner_system.start_replanner`` with the same arguments)."""
     from tercap_drake.planning.planner_system import make_planner_system
     b = pipe.builder
     pipe.planner = b.AddNamedSystem("planner", make_planner_system(scenario, config, gait_config, mapping_config,
-                                                                   clock=clock))
+                                                                   clock=clock, replanner=replanner))
     b.Connect(pipe.mapper.GetOutputPort("stiffness_map"), pipe.planner.GetInputPort("stiffness_map"))
     b.Connect(pipe.X_MB_port, pipe.planner.GetInputPort("X_MB"))
     b.Connect(pipe.gait.GetOutputPort("path_progress"), pipe.planner.GetInputPort("path_progress"))

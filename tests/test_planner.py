@@ -416,6 +416,35 @@ def test_planner_wait_is_the_wall_time_a_simulated_hand_over_held_the_loop():
     assert waits[0.3][0] >= 0.25 and waits[0.0][0] < 0.2
 
 
+def test_a_replanner_started_ahead_is_the_first_contexts_planner():
+    """start_replanner starts the worker of make_planner_system before the diagram exists: the
+    system's first context plans with it; one made for another planner is refused."""
+    from tercap_drake.planning.planner_system import core_spec, start_replanner
+    from tercap_drake.planning.planner_worker import Replanner
+    sc = scn.load_scenario("majority_mattress")
+    cfg = PlannerSystemConfig(kind="lawnmower", planner=PlannerConfig(distance_budget=3.0), worker="thread",
+                              latency_s=0.0)
+    gp = GpMapConfig()
+    assert start_replanner(sc, cfg, None, gp) is None            # nothing to start without a process
+    ahead = Replanner(core_spec(sc, cfg, None, gp), "thread")
+    system = make_planner_system(sc, cfg, None, gp, replanner=ahead)
+    ctx = system.CreateDefaultContext()
+    system.GetInputPort("X_MB").FixValue(ctx, RigidTransform([0.6, 0.6, 0.2]))
+    system.GetInputPort("path_progress").FixValue(ctx, [-1.0, 0.0, 0.0])
+    system.ExecuteForcedEvents(ctx)
+    assert system.core(ctx) is ahead.core and system.GetOutputPort("path").Eval(ctx).id == 1
+    other = Replanner(core_spec(sc, PlannerSystemConfig(kind="lawnmower", planner=PlannerConfig(distance_budget=4.0),
+                                                        worker="thread"), None, gp), "thread")
+    with pytest.raises(ValueError, match="not for this planner"):
+        make_planner_system(sc, cfg, None, gp, replanner=other)
+    proc = start_replanner(sc, dataclasses.replace(cfg, worker="process"), None, gp)
+    try:
+        assert proc.worker == "process" and proc.spec == make_planner_system(
+            sc, dataclasses.replace(cfg, worker="process"), None, gp, replanner=proc)._spec
+    finally:
+        proc.close()
+
+
 def _observed_along(sc, xs, y, gp):
     """A map of the scenario with every leg's readings along the line y from xs[0] to xs[1]."""
     m = StiffnessGpMap(gp, scn.map_grid(sc))

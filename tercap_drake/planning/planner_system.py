@@ -101,9 +101,14 @@ class PlannerSystem(LeafSystem):
     """Any planner core behind the planner ports (module docstring)."""
 
     def __init__(self, core_spec: CoreSpec, config: PlannerSystemConfig | None = None,
-                 prior_map: StiffnessMap | None = None, clock: str = "sim"):
+                 prior_map: StiffnessMap | None = None, clock: str = "sim", replanner: Replanner | None = None):
         super().__init__()
         self.config = cfg = config or PlannerSystemConfig()
+        # A replanner started before the diagram was built (its worker process imports while
+        # the run is set up): the first context's planner, then each context makes its own.
+        if replanner is not None and (replanner.spec != core_spec or replanner.worker != cfg.worker):
+            raise ValueError("PlannerSystem: the replanner given is not for this planner (spec or worker differs)")
+        self._first_replanner = replanner
         if clock not in ("sim", "wall"):
             raise ValueError(f"clock must be sim or wall, got {clock!r}")
         self._spec, self.clock = core_spec, clock
@@ -132,6 +137,10 @@ class PlannerSystem(LeafSystem):
         h = context.get_abstract_state(self._mem).get_value().holder
         return list(h.replan_s) if h is not None else []
 
+    def _take_replanner(self) -> Replanner:
+        r, self._first_replanner = self._first_replanner, None
+        return r if r is not None else Replanner(self._spec, self.config.worker)
+
     def wait_times(self, context) -> list[float]:
         """Wall seconds the loop waited for the worker at each hand-over (``clock="sim"``: the
         replan took longer than ``latency_s`` of simulated time did; 0 when it was ready)."""
@@ -159,7 +168,7 @@ class PlannerSystem(LeafSystem):
             walked, anchor = walked + math.hypot(x - anchor[0], y - anchor[1]), (x, y)
         holder, path, finished = mem.holder, mem.path, mem.finished
         if not finished:
-            holder = holder or _CoreHolder(Replanner(self._spec, cfg.worker))
+            holder = holder or _CoreHolder(self._take_replanner())
             if holder.last_path is not None and holder.last_path.id > path.id:
                 path = holder.last_path  # this tick was already handed over (a repeated evaluation)
                 finished = path.final
@@ -200,16 +209,33 @@ class PlannerSystem(LeafSystem):
 
 def make_planner_system(scenario, config: PlannerSystemConfig | None = None,
                         gait: GaitConfig | None = None, gp: GpMapConfig | None = None,
-                        clock: str = "sim") -> PlannerSystem:
+                        clock: str = "sim", replanner: Replanner | None = None) -> PlannerSystem:
     """A :class:`PlannerSystem` for a scenario: the core starts at the scenario's start pose on
     its arena; the ``stiffness_map`` input defaults to the prior map on the scenario's grid.
-    ``clock``: ``sim`` (hand over after ``latency_s``) or ``wall`` (when ready; the robot)."""
+    ``clock``: ``sim`` (hand over after ``latency_s``) or ``wall`` (when ready; the robot).
+    ``replanner``: one from :func:`start_replanner` with the same arguments, already running."""
     from tercap_drake.mapping.mapper import prior_map
     from tercap_drake.robot.scenario import map_grid
     cfg = config or PlannerSystemConfig()
-    if cfg.kind not in PLANNERS:
-        raise ValueError(f"planner kind must be one of {PLANNERS}, got {cfg.kind!r}")
     gp = gp or GpMapConfig()
+    return PlannerSystem(core_spec(scenario, cfg, gait, gp), cfg, prior_map(gp, map_grid(scenario)), clock=clock,
+                         replanner=replanner)
+
+
+def core_spec(scenario, config: PlannerSystemConfig, gait: GaitConfig | None, gp: GpMapConfig) -> CoreSpec:
+    """What builds the planner core of ``make_planner_system`` (also for a replanner started
+    ahead of it: :func:`start_replanner`)."""
+    if config.kind not in PLANNERS:
+        raise ValueError(f"planner kind must be one of {PLANNERS}, got {config.kind!r}")
     start = (float(scenario.start.xy[0]), float(scenario.start.xy[1]), float(scenario.start.yaw))
-    spec = CoreSpec(cfg.kind, cfg.planner, tuple(scenario.arena.size), start, gait, gp, cfg.waypoints or None)
-    return PlannerSystem(spec, cfg, prior_map(gp, map_grid(scenario)), clock=clock)
+    return CoreSpec(config.kind, config.planner, tuple(scenario.arena.size), start, gait, gp, config.waypoints or None)
+
+
+def start_replanner(scenario, config: PlannerSystemConfig, gait: GaitConfig | None = None,
+                    gp: GpMapConfig | None = None) -> Replanner | None:
+    """With a ``process`` worker: the replanner of ``make_planner_system``, started now, so its
+    process imports and builds its core (about 2 s) while the caller builds the diagram, not
+    while the first path is due. None for the other workers (nothing to start)."""
+    if config.worker != "process":
+        return None
+    return Replanner(core_spec(scenario, config, gait, gp or GpMapConfig()), "process")

@@ -178,12 +178,18 @@ class Run:
             from tercap_drake.hardware_interface.run_log import RunLogWriter
             self.writer = RunLogWriter(spec.log_path, source=spec.robot, rate_hz=pcfg.efsm.rate_hz,
                                        scenario=getattr(spec.scenario, "name", ""), config=dataclasses.asdict(cfg))
+        self._replanner = None
+        if spec.planner:  # its worker process imports (~2 s) while the rest is built
+            from tercap_drake.planning.planner_system import start_replanner
+            self._replanner = start_replanner(spec.scenario, cfg.planner, cfg.gait, cfg.mapping)
         from tercap_drake.locomotion.gait import warm_up_kernels
         warm_up_kernels()  # ~0.3 s once: never inside a real-time loop's first command period
         try:
             self._build(spec, meshcat)
         except BaseException as e:
             self._unlock()
+            if self._replanner is not None:
+                self._replanner.close()
             if self.writer is not None:  # a robot that refused to start: say so in its log
                 from tercap_drake.hardware_interface.safety import HardwareStartupError
                 if isinstance(e, HardwareStartupError):
@@ -226,7 +232,7 @@ class Run:
             wiring.AddMapping(pipe, cfg.mapping, map_grid(spec.scenario if spec.scenario is not None else Scenario()))
         if spec.planner:
             wiring.AddPlanner(pipe, spec.scenario, cfg.planner, cfg.gait, cfg.mapping,
-                              clock="wall" if spec.robot == "hardware" else "sim")
+                              clock="wall" if spec.robot == "hardware" else "sim", replanner=self._replanner)
         elif spec.path is not None:
             wiring.AddFixedPath(pipe, spec.path)
         if self.writer is not None:
