@@ -41,14 +41,9 @@ LENGTH_SCALES = (0.16, 0.12, 0.10, 0.08)
 NOISES = (0.18, 0.05)
 
 
-def _map(sc, ff, acc, cfg):
-    from tercap_drake.mapping.gp_map import Observation, StiffnessGpMap
-    from tercap_drake.robot import scenario as scn
-    m = StiffnessGpMap(cfg, scn.map_grid(sc))
-    for i in np.nonzero(acc)[0]:
-        m.push(Observation(float(i), int(ff["leg"][i]), float(ff["x"][i]), float(ff["y"][i]), float(ff["rho"][i]), int(i) + 1))
-    m.process()
-    mean, std, _, _ = m.layers()
+def _layers(sc, obs, cfg):
+    from tercap_drake.runs import notebooks as nb
+    mean, std, _, _ = nb.build_map(sc, obs, cfg).layers()
     return np.asarray(mean), np.asarray(std)
 
 
@@ -62,6 +57,11 @@ def _score(pred_stiff, truth, mask, xy) -> dict:
             "false_positive_blobs": s["false_positive_blobs"]}
 
 
+def _cells(grid, xy) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) of the cell nearest each point of ``xy`` (n x 2)."""
+    return (np.abs(grid.y[None, :] - xy[:, 1:]).argmin(axis=1), np.abs(grid.x[None, :] - xy[:, :1]).argmin(axis=1))
+
+
 def _nearest_calls(grid, xy, rigid) -> np.ndarray:
     from scipy.spatial import cKDTree
     X, Y = np.meshgrid(grid.x, grid.y)
@@ -69,22 +69,22 @@ def _nearest_calls(grid, xy, rigid) -> np.ndarray:
     return rigid[i].reshape(X.shape)
 
 
-def _oracle_patch(truth, ff, acc) -> tuple[dict, int]:
-    """Footfalls with each reading moved to where its contact disk met what it reported."""
+def _oracle_patch(truth, obs) -> tuple[list, int]:
+    """The observations with each reading moved to where its contact disk met what it reported."""
     from scipy import ndimage
     g = truth.grid
     cell = float(g.x[1] - g.x[0])
     d_stiff, i_stiff = ndimage.distance_transform_edt(~truth.stiff, sampling=cell, return_indices=True)
     d_soft, i_soft = ndimage.distance_transform_edt(truth.stiff, sampling=cell, return_indices=True)
-    x, y = ff["x"].copy(), ff["y"].copy()
-    moved = 0
-    for k in np.nonzero(acc)[0]:
-        ix, iy = int(np.argmin(abs(g.x - x[k]))), int(np.argmin(abs(g.y - y[k])))
-        d, idx = (d_stiff, i_stiff) if ff["rho"][k] < 0.5 else (d_soft, i_soft)
+    rows, cols = _cells(g, np.array([[o.x, o.y] for o in obs]))
+    out, moved = [], 0
+    for o, iy, ix in zip(obs, rows, cols):
+        d, idx = (d_stiff, i_stiff) if o.rho < 0.5 else (d_soft, i_soft)
         if 0 < d[iy, ix] <= FOOT_DISK_M + cell:
-            x[k], y[k] = g.x[idx[1][iy, ix]], g.y[idx[0][iy, ix]]
+            o = o._replace(x=float(g.x[idx[1][iy, ix]]), y=float(g.y[idx[0][iy, ix]]))
             moved += 1
-    return dict(ff, x=x, y=y), moved
+        out.append(o)
+    return out, moved
 
 
 def measure(run_dir: pathlib.Path) -> dict:
@@ -94,17 +94,16 @@ def measure(run_dir: pathlib.Path) -> dict:
     from tercap_drake.robot import scenario as scn
     from tercap_drake.robot.scenario_catalog import load_scenario
     from tercap_drake.run_config import load_run_config
+    from tercap_drake.runs import notebooks as nb
     from tercap_drake.runs.exploration import prior_std
-    from tercap_drake.runs.records import read_footfalls
 
     name = json.loads((run_dir / "metrics.json").read_text())["scenario"]
     sc = load_scenario(name)
     cfg = load_run_config(run_dir / "config.yaml").mapping
-    ff = read_footfalls(run_dir / "footfalls.csv")
-    acc = (ff["accepted"] > 0.5) & np.isfinite(ff["rho"])
+    obs = nb.observations(nb.read_footfall_rows(run_dir / "footfalls.csv"))  # accepted, finite rho
     truth = scn.ground_truth(sc)
-    xy = np.column_stack([ff["x"][acc], ff["y"][acc]])
-    mean, std = _map(sc, ff, acc, cfg)
+    xy = np.array([[o.x, o.y] for o in obs]).reshape(-1, 2)
+    mean, std = _layers(sc, obs, cfg)
     mask = map_scoring.known_mask(std, prior_std(cfg)) & map_scoring.arena_mask(truth.grid)
     variants = {"run": _score(mean < 0.5, truth, mask, xy)}
     for per_leg in (True, False):
@@ -112,15 +111,14 @@ def measure(run_dir: pathlib.Path) -> dict:
             for noise in NOISES:
                 c = dataclasses.replace(cfg, per_leg=per_leg, length_scale=ls, noise=noise)
                 key = f"{'per_leg' if per_leg else 'pooled'}_ls{ls:.2f}_noise{noise:.2f}"
-                variants[key] = _score(_map(sc, ff, acc, c)[0] < 0.5, truth, mask, xy)
-    variants["nearest_footfall"] = _score(_nearest_calls(truth.grid, xy, ff["rho"][acc] < 0.5), truth, mask, xy)
-    ff_oracle, moved = _oracle_patch(truth, ff, acc)
-    variants["oracle_contact_patch"] = dict(_score(_map(sc, ff_oracle, acc, cfg)[0] < 0.5, truth, mask, xy),
+                variants[key] = _score(_layers(sc, obs, c)[0] < 0.5, truth, mask, xy)
+    rigid = np.array([o.rho < 0.5 for o in obs])
+    variants["nearest_footfall"] = _score(_nearest_calls(truth.grid, xy, rigid), truth, mask, xy)
+    moved_obs, moved = _oracle_patch(truth, obs)
+    variants["oracle_contact_patch"] = dict(_score(_layers(sc, moved_obs, cfg)[0] < 0.5, truth, mask, xy),
                                             readings_moved=moved)
-    ix = np.abs(truth.grid.x[None, :] - xy[:, :1]).argmin(axis=1)   # each footfall's nearest cell
-    iy = np.abs(truth.grid.y[None, :] - xy[:, 1:]).argmin(axis=1)
-    return {"run": str(run_dir), "scenario": name, "accepted_footfalls": int(acc.sum()),
-            "footfalls_on_stiff_ground": int(truth.stiff[iy, ix].sum()),
+    return {"run": str(run_dir), "scenario": name, "accepted_footfalls": len(obs),
+            "footfalls_on_stiff_ground": int(truth.stiff[_cells(truth.grid, xy)].sum()),
             "stiff_cells_walked": int(np.sum(truth.stiff & mask)), "variants": variants}
 
 

@@ -239,7 +239,7 @@ def _synthetic_run(tmp_path, scenario, readings):
         w = csv.DictWriter(f, FOOTFALL_COLUMNS)
         w.writeheader()
         for i, (leg, x, y, rho) in enumerate(readings):
-            w.writerow({"time": i, "leg": leg, "x": x, "y": y, "rho": rho, "accepted": 1})
+            w.writerow({"time": i, "leg": leg, "sequence": i + 1, "x": x, "y": y, "rho": rho, "accepted": 1})
     return tmp_path
 
 
