@@ -507,18 +507,17 @@ def run_study(study: Study, out: pathlib.Path, *, resume: bool = False, backend:
     bar = SimProgress(len(jobs), "sweep" + (" (physics)" if study.physics else ""), unit="runs")
 
     def for_every_seed(result):
-        """A run's rows, and their copies for the other seeds it stands for (not yet written)."""
+        """A run's rows for each seed it stands for whose rows are not in the file yet (its own,
+        when it just ran; the copies of a seed-free run)."""
         if not result:
             return result
         a, p, own = result[0]["arena"], result[0]["planner"], result[0]["seed"]
-        return [dict(r, seed=s) for s in study.seeds_of(p, own) for r in result
-                if s == own or (a, p, s) not in done]
+        return [dict(r, seed=s) for s in study.seeds_of(p, own) for r in result if (a, p, s) not in done]
 
     try:
         with CsvRecorder(out / "sweep.csv", COLUMNS, append=resume) as csv:
             for job in copy_only:
-                own = [r for r in rows if (r["arena"], r["planner"], r["seed"]) == job[:3]]
-                copies = [r for r in for_every_seed(own) if r["seed"] != job.seed]
+                copies = for_every_seed([r for r in rows if (r["arena"], r["planner"], r["seed"]) == job[:3]])
                 for row in copies:
                     csv.write(row)
                 rows.extend(copies)
