@@ -67,8 +67,7 @@ def measure(scenario: str, warmup: float, calls: int, repeats: int) -> dict:
     eval_us = 1e6 * _best(lambda: port.Eval(ectx), calls, repeats)
     run.close()
     total = sum(v["ms_per_sim_s"] for v in out.values())
-    return {"scenario": scenario, "stages": out, "eval_us": eval_us, "stages_ms_per_sim_s": total,
-            "loadavg_start_end": None}
+    return {"scenario": scenario, "stages": out, "eval_us": eval_us, "stages_ms_per_sim_s": total}
 
 
 def main(argv=None) -> int:

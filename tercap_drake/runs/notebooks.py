@@ -341,8 +341,8 @@ EXPLORE_PATH = "explore_path.csv"
 def path_from_trajectory(trajectory_csv, every_s: float = 0.25) -> np.ndarray:
     """(n, 3): time, x, y of a run's trajectory.csv (the chassis in M), one sample per
     ``every_s`` of simulated time (the last sample kept)."""
-    with open(trajectory_csv, newline="") as f:
-        rows = [(float(r["time"]), float(r["x"]), float(r["y"])) for r in csv.DictReader(f)]
+    from tercap_drake.runs.records import read_csv
+    rows = [(float(r["time"]), float(r["x"]), float(r["y"])) for r in read_csv(trajectory_csv)]
     if not rows:
         return np.zeros((0, 3))
     a = np.array(rows)
