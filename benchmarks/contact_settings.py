@@ -38,6 +38,7 @@ CANDIDATES = {
     "primitive_12.5mm": dict(foot_geometry="primitive", foot_resolution_hint=0.0125),
     "primitive_25mm": dict(foot_geometry="primitive", foot_resolution_hint=0.025),
     "mesh": dict(foot_geometry="mesh", foot_resolution_hint=0.005),
+    "mesh_coarse": dict(foot_geometry="mesh", foot_resolution_hint=0.005, soft_foot_faces=8, shank_sides=4),
     "point": dict(model="point"),
 }
 REFERENCE = "primitive_5mm"
@@ -53,7 +54,8 @@ def run_config(contact: dict):
 def sinkage(contact: dict) -> dict:
     from tercap_drake.robot.sinkage import TRIPOD_LOAD_N, foot_sinkage
     kw = dict(resolution_hint=contact.get("foot_resolution_hint", 0.005),
-              foot_geometry=contact.get("foot_geometry", "mesh"), contact_model=contact.get("model", "hydroelastic"))
+              foot_geometry=contact.get("foot_geometry", "mesh"), contact_model=contact.get("model", "hydroelastic"),
+              soft_foot_faces=contact.get("soft_foot_faces", 20), shank_sides=contact.get("shank_sides", 6))
     return {m: foot_sinkage(m, TRIPOD_LOAD_N, **kw).sinkage_m for m in PRESETS}
 
 

@@ -97,6 +97,13 @@ class RunConfig:
         if self.sim.contact.foot_geometry not in FOOT_GEOMETRIES:
             raise ConfigError(f"sim.contact.foot_geometry: '{self.sim.contact.foot_geometry}' is not one of "
                               f"{', '.join(FOOT_GEOMETRIES)}")
+        from tercap_drake.robot.foot_mesh import FOOT_POLYHEDRA
+        if self.sim.contact.soft_foot_faces not in FOOT_POLYHEDRA:
+            raise ConfigError(f"sim.contact.soft_foot_faces: {self.sim.contact.soft_foot_faces!r} is not one of "
+                              f"{', '.join(map(str, sorted(FOOT_POLYHEDRA)))}")
+        if not (isinstance(self.sim.contact.shank_sides, int) and self.sim.contact.shank_sides >= 3):
+            raise ConfigError(f"sim.contact.shank_sides: a prism needs an integer of at least 3 sides, "
+                              f"got {self.sim.contact.shank_sides!r}")
         if self.perception.contact.mode not in ("grf", "sensor"):
             raise ConfigError(f"perception.contact.mode: '{self.perception.contact.mode}' is not grf or sensor")
         self._check_sections()

@@ -20,39 +20,55 @@ def _edges_shared_twice(F) -> bool:
     return set(count.values()) == {2}
 
 
+@pytest.mark.parametrize("faces", [20, 8])
 @pytest.mark.parametrize("down", [(0, 0, -1.0), (0.855, 0.497, -0.011), (-0.2, 0.9, -0.4)])
-def test_foot_mesh_is_closed_with_the_spheres_volume_and_a_face_down(down):
-    V, F = fm.foot_mesh(d.FOOT_RADIUS, down)
-    assert len(F) == 20 and _edges_shared_twice(F)
+def test_foot_mesh_is_closed_with_the_spheres_volume_and_a_face_down(down, faces):
+    V, F = fm.foot_mesh(d.FOOT_RADIUS, down, faces)
+    assert len(F) == faces and _edges_shared_twice(F)
     assert fm.mesh_volume(V, F) == pytest.approx(4 / 3 * np.pi * d.FOOT_RADIUS ** 3, rel=1e-12)
     u = np.asarray(down) / np.linalg.norm(down)
     normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     assert np.max(normals @ u) == pytest.approx(1.0, abs=1e-12)   # a face looks down
-    # the bottom face (the inradius of a volume-matched icosahedron, 0.939 r) sits 1.5 mm above
-    # the sphere's bottom: on a rigid plank under a mattress tile it stays off the mattress
-    assert 0.93 * d.FOOT_RADIUS < fm.support_height(V, u) < 0.95 * d.FOOT_RADIUS
+    # the bottom face sits at the inradius of the volume-matched polyhedron: 0.939 r for the
+    # icosahedron (1.5 mm above the sphere's bottom), (pi / 3^1.5)^(1/3) = 0.845 r for the octahedron
+    inradius = 0.939 if faces == 20 else (np.pi / 3 ** 1.5) ** (1 / 3)
+    assert fm.support_height(V, u) == pytest.approx(inradius * d.FOOT_RADIUS, rel=2e-3)
 
 
-def test_shank_mesh_is_a_closed_prism_with_the_cylinders_volume():
-    V, F = fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH)
+def test_mesh_sizes_out_of_range_are_refused():
+    with pytest.raises(ValueError, match="12 faces"):
+        fm.foot_mesh(d.FOOT_RADIUS, (0, 0, -1.0), 12)
+    with pytest.raises(ValueError, match="at least 3 sides"):
+        fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, 2)
+
+
+@pytest.mark.parametrize("sides", [6, 4])
+def test_shank_mesh_is_a_closed_prism_with_the_cylinders_volume(sides):
+    V, F = fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, sides)
+    assert len(V) == 2 * sides
     assert _edges_shared_twice(F)
     assert fm.mesh_volume(V, F) == pytest.approx(np.pi * daisy_model.SHANK_RADIUS ** 2 * daisy_model.SHANK_LENGTH,
                                                  rel=1e-12)
     np.testing.assert_allclose(V[:, 2].min(), -0.5 * daisy_model.SHANK_LENGTH)
 
 
+@pytest.mark.parametrize("faces, sides", [(20, 6), (8, 4)])
 @pytest.mark.parametrize("material", ["mattress", "foam"])
-def test_meshes_sink_into_soft_ground_as_the_fine_sphere_does(material):
-    """Drake's hydroelastic contact: the icosahedron + prism against the sphere + cylinder at the
-    previous 5 mm tessellation, statically under the tripod load and as a load-sweep slope."""
-    mesh = foot_sinkage(material, foot_geometry="mesh").sinkage_m
+def test_meshes_sink_into_soft_ground_as_the_fine_sphere_does(material, faces, sides):
+    """Drake's hydroelastic contact: the icosahedron (or octahedron) + prism against the sphere +
+    cylinder at the previous 5 mm tessellation, statically under the tripod load and as a
+    load-sweep slope."""
+    coarse = dict(foot_geometry="mesh", soft_foot_faces=faces, shank_sides=sides)
+    mesh = foot_sinkage(material, **coarse).sinkage_m
     fine = foot_sinkage(material, foot_geometry="primitive", resolution_hint=0.005).sinkage_m
     assert mesh == pytest.approx(fine, rel=0.02)
     if material == "mattress":
-        k_mesh = static_stiffness(material, foot_geometry="mesh")
+        k_mesh = static_stiffness(material, **coarse)
         k_fine = static_stiffness(material, foot_geometry="primitive", resolution_hint=0.005)
-        assert k_mesh == pytest.approx(k_fine, rel=0.02)
+        # (the octahedron's flat bottom changes how the cross-section grows with depth: its
+        # slope reads 4 % low, inside issue 18's 5 % criterion; the icosahedron's within 2 %)
+        assert k_mesh == pytest.approx(k_fine, rel=0.02 if faces == 20 else 0.05)
 
 
 @pytest.mark.parametrize("material", ["floor", "plank"])

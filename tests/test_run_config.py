@@ -32,6 +32,8 @@ def test_defaults_pass():
     ("perception:\n  efsm:\n    initial_phase: AIR\n", "perception.efsm.initial_phase: expected one of"),
     ("perception:\n  extractor:\n    t_k: [2000, 2000]\n", "perception.extractor.t_k: expected 6 values"),
     ("hardware:\n  on_fault: panic\n", "hardware.on_fault: expected one of"),
+    ("sim:\n  contact:\n    soft_foot_faces: 12\n", "sim.contact.soft_foot_faces: 12 is not one of 8, 20"),
+    ("sim:\n  contact:\n    shank_sides: 2\n", "sim.contact.shank_sides: a prism needs an integer of at least 3"),
 ])
 def test_bad_values_name_the_key_and_the_file(tmp_path, yaml_text, needle):
     path = tmp_path / "run.yaml"

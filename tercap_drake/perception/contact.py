@@ -121,28 +121,54 @@ def release_after(c_raw, previous, misses, n: int) -> tuple[np.ndarray, np.ndarr
     return c, np.where(c & ~c_raw, misses, 0)
 
 
-def foot_forces_W(contact_results: ContactResults, foot_of_geometry: dict) -> np.ndarray:
-    """Net force of the surroundings on each foot in W (6x3), from Drake ContactResults.
-
-    ``foot_of_geometry`` maps each foot's collision GeometryId to its leg. Hydroelastic forces
-    act on the body of ``id_M``, point-pair forces on body B (geometry ``id_B``); the sign is
-    flipped when the foot is the other geometry of the pair."""
-    F = np.zeros((NUM_LEGS, 3))
+def contact_forces(contact_results: ContactResults, points: bool = False):
+    """Every force in ``contact_results`` on both geometries of its pair: (ids_on, ids_other,
+    f (n, 3) on ``ids_on``'s body in W, and with ``points`` where it acts (n, 3), else None).
+    Hydroelastic forces act on the body of ``id_M`` (at the surface's centroid), point-pair forces
+    on body B. One pass over Drake's accessors (each a ~1 us pybind call) and arrays afterwards:
+    the replay's force arrows and the run's ground truth read it 32 and 250 times a second."""
+    on, other, f, p = [], [], [], []
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         s = info.contact_surface()
-        f = info.F_Ac_W().translational()
-        for gid, sign in ((s.id_M(), 1.0), (s.id_N(), -1.0)):
-            if gid in foot_of_geometry:
-                F[foot_of_geometry[gid]] += sign * f
+        m, n = s.id_M(), s.id_N()
+        on += (m, n)
+        other += (n, m)
+        f.append(info.F_Ac_W().translational())
+        if points:
+            p.append(s.centroid())
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
         pair = info.point_pair()
-        f = info.contact_force()
-        for gid, sign in ((pair.id_B, 1.0), (pair.id_A, -1.0)):
-            if gid in foot_of_geometry:
-                F[foot_of_geometry[gid]] += sign * f
-    return F
+        on += (pair.id_B, pair.id_A)
+        other += (pair.id_A, pair.id_B)
+        f.append(info.contact_force())
+        if points:
+            p.append(info.contact_point())
+    F = np.repeat(np.asarray(f, float).reshape(-1, 3), 2, axis=0)
+    F[1::2] *= -1.0  # the other geometry of each pair feels the opposite force
+    P = np.repeat(np.asarray(p, float).reshape(-1, 3), 2, axis=0) if points else None
+    return on, other, F, P
+
+
+def foot_forces_W(contact_results: ContactResults, foot_of_geometry: dict) -> np.ndarray:
+    """Net force of the surroundings on each foot in W (6x3), from Drake ContactResults.
+
+    ``foot_of_geometry`` maps each foot's collision GeometryId to its leg (see
+    :func:`contact_forces` for the sign conventions)."""
+    on, _, f, _ = contact_forces(contact_results)
+    leg = np.fromiter((foot_of_geometry.get(g, -1) for g in on), int, len(on))
+    return sum_by_leg(leg, f, NUM_LEGS)
+
+
+def sum_by_leg(leg: np.ndarray, values: np.ndarray, num_legs: int) -> np.ndarray:
+    """Rows of ``values`` (n, k) summed per ``leg`` (n ints; negative: dropped): (num_legs, k)."""
+    keep = leg >= 0
+    values = np.asarray(values, float)[keep]  # (n, k)
+    out = np.zeros((num_legs, values.shape[1]))
+    for j in range(values.shape[1]):
+        out[:, j] = np.bincount(leg[keep], weights=values[:, j], minlength=num_legs)[:num_legs]
+    return out
 
 
 def sensor_readings(force_magnitude, config: ContactSensorConfig, k: int) -> np.ndarray:

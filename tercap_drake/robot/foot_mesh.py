@@ -41,6 +41,17 @@ def icosahedron() -> tuple[np.ndarray, np.ndarray]:
     return V / np.linalg.norm(V, axis=1, keepdims=True), F
 
 
+def octahedron() -> tuple[np.ndarray, np.ndarray]:
+    """Unit octahedron: vertices (6, 3) on the unit sphere, outward triangles (8, 3)."""
+    V = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)], float)
+    F = np.array([(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)])
+    return V, F
+
+
+#: The foot's soft-ground polyhedron by its number of faces (``sim.contact.soft_foot_faces``).
+FOOT_POLYHEDRA = {20: icosahedron, 8: octahedron}
+
+
 def mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Enclosed volume of a closed, outward-oriented triangle mesh."""
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
@@ -61,10 +72,13 @@ def _rotation_taking(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(3) + K + K @ K / (1.0 + c)
 
 
-def foot_mesh(radius: float, down=(0.0, 0.0, -1.0)) -> tuple[np.ndarray, np.ndarray]:
-    """The foot's soft-ground contact mesh, centred on the ball's centre: an icosahedron with
-    the volume of a sphere of ``radius``, a face's normal along ``down`` (in the mesh's frame)."""
-    V, F = icosahedron()
+def foot_mesh(radius: float, down=(0.0, 0.0, -1.0), faces: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """The foot's soft-ground contact mesh, centred on the ball's centre: an icosahedron (or with
+    ``faces`` 8 an octahedron) with the volume of a sphere of ``radius``, a face's normal along
+    ``down`` (in the mesh's frame)."""
+    if faces not in FOOT_POLYHEDRA:
+        raise ValueError(f"soft foot mesh: {faces} faces is not one of {sorted(FOOT_POLYHEDRA)}")
+    V, F = FOOT_POLYHEDRA[faces]()
     V = V * (4.0 / 3.0 * np.pi / mesh_volume(V, F)) ** (1.0 / 3.0) * radius
     a, b, c = V[F[0, 0]], V[F[0, 1]], V[F[0, 2]]
     R = _rotation_taking(np.cross(b - a, c - a), np.asarray(down, float))
@@ -74,6 +88,9 @@ def foot_mesh(radius: float, down=(0.0, 0.0, -1.0)) -> tuple[np.ndarray, np.ndar
 def shank_mesh(radius: float, length: float, sides: int = SHANK_SIDES) -> tuple[np.ndarray, np.ndarray]:
     """A closed ``sides``-gon prism along z, centred, with the cross-section area (so the volume)
     of a cylinder of ``radius`` and ``length``."""
+    if int(sides) != sides or sides < 3:
+        raise ValueError(f"shank mesh: a prism needs at least 3 sides, got {sides}")
+    sides = int(sides)
     a = radius * np.sqrt(2 * np.pi / (sides * np.sin(2 * np.pi / sides)))
     ang = 2 * np.pi * np.arange(sides) / sides
     ring = np.column_stack([a * np.cos(ang), a * np.sin(ang)])

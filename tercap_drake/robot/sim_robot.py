@@ -92,7 +92,7 @@ def _selector(rows: np.ndarray, n: int) -> np.ndarray:
     return D
 
 
-def _add_soft_feet(plant, scene_graph, foot_bodies, foot_geoms, shank_geoms) -> None:
+def _add_soft_feet(plant, scene_graph, foot_bodies, foot_geoms, shank_geoms, contact: terrain.ContactConfig) -> None:
     """Coarse contact meshes for soft ground (tercap_drake.robot.foot_mesh): a second foot geometry per
     leg, an icosahedron with a face along the direction in which that foot meets the ground at
     the nominal stance (``L{n}_foot_soft``), and the shank cylinder as a prism; collision filters
@@ -106,7 +106,8 @@ def _add_soft_feet(plant, scene_graph, foot_bodies, foot_geoms, shank_geoms) -> 
         R_BT = d.tibia_rotation(leg, q0[d.leg_slice(leg)])
         down_G = (R_BT @ X_TG.rotation().matrix()).T @ np.array([0.0, 0.0, -1.0])
         foot_shape, shank_shape = terrain.contact_mesh_shapes(
-            d.FOOT_RADIUS, daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, down_G)
+            d.FOOT_RADIUS, daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, down_G,
+            contact.soft_foot_faces, contact.shank_sides)
         scene_graph.ChangeShape(source, shank, shank_shape)
         plant.RegisterCollisionGeometry(plant.get_body(body), X_TG, foot_shape, f"L{leg + 1}_foot_soft",
                                         ProximityProperties())
@@ -145,7 +146,8 @@ def build_simulated_daisy(scenario: scn.Scenario, config: SimConfig):
         return out
 
     if terrain.uses_contact_meshes(config.contact):
-        _add_soft_feet(plant, scene_graph, foot_bodies, collision_geometries("foot"), collision_geometries("shank"))
+        _add_soft_feet(plant, scene_graph, foot_bodies, collision_geometries("foot"), collision_geometries("shank"),
+                       config.contact)
     foot_geoms, shank_geoms = collision_geometries("foot"), collision_geometries("shank")
     soft_feet = collision_geometries("foot_soft") if terrain.uses_contact_meshes(config.contact) else []
     chassis_geoms = list(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("chassis", model)))

@@ -45,6 +45,7 @@ _SIM = sim_robot.SimConfig()
 def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: float = _SIM.time_step,
                  resolution_hint: float = _SIM.contact.foot_resolution_hint,
                  foot_geometry: str = _SIM.contact.foot_geometry,
+                 soft_foot_faces: int = _SIM.contact.soft_foot_faces, shank_sides: int = _SIM.contact.shank_sides,
 
                  approximation: str = _SIM.discrete_contact_approximation,
                  contact_model: str = "hydroelastic", settle_s: float = 1.5,
@@ -71,7 +72,8 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
                                contact_model="hydroelastic_with_fallback" if contact_model == "hydroelastic" else "point")
     plant, scene_graph = AddMultibodyPlant(cfg, builder)
     contact = terrain.ContactConfig(model=contact_model, foot_resolution_hint=resolution_hint, seamless=seamless,
-                                    foot_geometry=foot_geometry, buried_cover=buried_cover)
+                                    foot_geometry=foot_geometry, buried_cover=buried_cover,
+                                    soft_foot_faces=soft_foot_faces, shank_sides=shank_sides)
     sap = approximation == "sap"
     geometry = terrain.add_terrain(plant, sc, contact, sap=sap, visual=False)
     mass = load_n / d.GRAVITY
@@ -83,7 +85,8 @@ def foot_sinkage(material: str, load_n: float = TRIPOD_LOAD_N, *, time_step: flo
     soft = terrain.uses_contact_meshes(contact)
     if soft:
         soft_foot, shank_shape = terrain.contact_mesh_shapes(d.FOOT_RADIUS, daisy_model.SHANK_RADIUS,
-                                                             daisy_model.SHANK_LENGTH)
+                                                             daisy_model.SHANK_LENGTH, faces=contact.soft_foot_faces,
+                                                             shank_sides=contact.shank_sides)
     gids = [plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(d.FOOT_RADIUS), "foot", props),
             plant.RegisterCollisionGeometry(body, RigidTransform([0, 0, 0.5 * daisy_model.SHANK_LENGTH]),
                                             shank_shape, "shank", props)]

@@ -49,6 +49,10 @@ class ContactConfig:
     # sphere; "primitive": the model's sphere and cylinder everywhere (Drake's tessellation at
     # foot_resolution_hint, the reference).
     foot_geometry: str = "mesh"
+    # The "mesh" feet's polyhedra: the foot's number of faces (20 icosahedron, 8 octahedron) and
+    # the shank prism's sides. Fewer faces, fewer contact constraints: a faster plant.
+    soft_foot_faces: int = 20
+    shank_sides: int = 6
     foot_resolution_hint: float = field(0.005, rule="positive")   # [m] tessellation of the model's sphere feet
     foot_point_stiffness: float = field(1.0e6, rule="positive")   # feet's own share in point contact (combined in series)
     seamless: bool = True                 # one volume per material (False: one box per tile)
@@ -345,15 +349,17 @@ def set_foot_contact(plant, scene_graph, foot_geometry_ids, config: ContactConfi
         scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
 
-def contact_mesh_shapes(foot_radius: float, shank_radius: float, shank_length: float, down_G=(0.0, 0.0, -1.0)):
+def contact_mesh_shapes(foot_radius: float, shank_radius: float, shank_length: float, down_G=(0.0, 0.0, -1.0),
+                        faces: int = 20, shank_sides: int = 6):
     """The foot's and shank's soft-ground contact meshes (tercap_drake.robot.foot_mesh) as Drake Mesh
-    shapes: the foot with a face along ``down_G`` (its stance direction in the geometry frame)."""
+    shapes: the foot (``faces`` faces) with a face along ``down_G`` (its stance direction in the
+    geometry frame), the shank a ``shank_sides`` prism."""
     from tercap_drake.robot import foot_mesh as fm
 
     def shape(V, F, name):
         return Mesh(InMemoryMesh(mesh_file=MemoryFile(fm.obj_text(V, F), ".obj", name)))
-    return (shape(*fm.foot_mesh(foot_radius, down_G), "foot.obj"),
-            shape(*fm.shank_mesh(shank_radius, shank_length), "shank.obj"))
+    return (shape(*fm.foot_mesh(foot_radius, down_G, faces), "foot.obj"),
+            shape(*fm.shank_mesh(shank_radius, shank_length, shank_sides), "shank.obj"))
 
 
 def soft_terrain_geometries(terrain_geometry: "TerrainGeometry") -> list:

@@ -184,27 +184,15 @@ def foot_force_arrows(contact_results, leg_of_geometry: dict, num_legs: int = 6)
     """Per leg, the terrain's force on the foot and shank (W, N) and where it acts (the force-
     weighted mean of the contact points): (F (legs, 3), p (legs, 3)). Pairs within one leg (its
     foot against its own shank) are left out, as are pairs without the robot."""
-    F, p, w = np.zeros((num_legs, 3)), np.zeros((num_legs, 3)), np.zeros(num_legs)
-
-    def add(gid_on, gid_other, f, at):
-        leg = leg_of_geometry.get(gid_on)
-        if leg is None or leg_of_geometry.get(gid_other) == leg:
-            return
-        F[leg] += f
-        m = float(np.linalg.norm(f))
-        p[leg] += m * np.asarray(at)
-        w[leg] += m
-
-    for i in range(contact_results.num_hydroelastic_contacts()):
-        info = contact_results.hydroelastic_contact_info(i)
-        s, f = info.contact_surface(), info.F_Ac_W().translational()
-        add(s.id_M(), s.id_N(), f, s.centroid())   # (the force acts on M's body)
-        add(s.id_N(), s.id_M(), -f, s.centroid())
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        pair, f = info.point_pair(), info.contact_force()
-        add(pair.id_B, pair.id_A, f, info.contact_point())  # (the force acts on B's body)
-        add(pair.id_A, pair.id_B, -f, info.contact_point())
+    from tercap_drake.perception.contact import contact_forces, sum_by_leg
+    on, other, f, at = contact_forces(contact_results, points=True)
+    leg = np.fromiter((leg_of_geometry.get(g, -1) for g in on), int, len(on))
+    leg_other = np.fromiter((leg_of_geometry.get(g, -1) for g in other), int, len(other))
+    leg[leg == leg_other] = -1
+    m = np.linalg.norm(f, axis=1)
+    # one sum: the forces, the weighted points and the weights
+    S = sum_by_leg(leg, np.hstack([f, m[:, None] * at, m[:, None]]), num_legs)
+    F, p, w = S[:, :3], S[:, 3:6], S[:, 6]
     p[w > 0] /= w[w > 0, None]
     return F, p
 
