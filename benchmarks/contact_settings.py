@@ -15,11 +15,15 @@ Every candidate setting is measured against a fine reference on four things:
    (``--mixed-seconds`` simulated), footfall by footfall (the same leg's footfall within 3 cm)
    against the previous defaults. Criterion: no call changes away from material borders.
 4. ``plant_rtf``: the plant alone replaying the previous defaults' own mattress walk (the
-   same commands for every candidate), realtime factor on this machine.
+   same commands for every candidate), realtime factor on this machine: the median of
+   ``--plant-repeats`` rounds in which the candidates take turns (``plant_rtf_rounds``), so a
+   machine that speeds up or slows down during the run favours none of them.
 
 ``chosen`` is the fastest candidate meeting all criteria. Candidates: the model's sphere and
 cylinder (``primitive``) at 5, 12.5 and 25 mm hints, the soft-ground contact meshes (``mesh``,
-tercap_drake.robot.foot_mesh) and point contact. The reference walks take a few minutes each.
+tercap_drake.robot.foot_mesh: the 20-face foot with a 6-, 4- or 3-sided shank prism, and
+``mesh_coarse``, an 8-face foot with a 4-sided shank) and point contact. The reference walks take
+a few minutes each; ``--candidates`` picks some (the reference always runs).
 
     python benchmarks/contact_settings.py [--quick] > contact_settings.json
 """
@@ -37,7 +41,9 @@ CANDIDATES = {
     "primitive_5mm": dict(foot_geometry="primitive", foot_resolution_hint=0.005),
     "primitive_12.5mm": dict(foot_geometry="primitive", foot_resolution_hint=0.0125),
     "primitive_25mm": dict(foot_geometry="primitive", foot_resolution_hint=0.025),
-    "mesh": dict(foot_geometry="mesh", foot_resolution_hint=0.005),
+    "mesh": dict(foot_geometry="mesh", foot_resolution_hint=0.005, soft_foot_faces=20, shank_sides=6),
+    "mesh_shank4": dict(foot_geometry="mesh", foot_resolution_hint=0.005, shank_sides=4),
+    "mesh_shank3": dict(foot_geometry="mesh", foot_resolution_hint=0.005, shank_sides=3),
     "mesh_coarse": dict(foot_geometry="mesh", foot_resolution_hint=0.005, soft_foot_faces=8, shank_sides=4),
     "point": dict(model="point"),
 }
@@ -55,7 +61,7 @@ def sinkage(contact: dict) -> dict:
     from tercap_drake.robot.sinkage import TRIPOD_LOAD_N, foot_sinkage
     kw = dict(resolution_hint=contact.get("foot_resolution_hint", 0.005),
               foot_geometry=contact.get("foot_geometry", "mesh"), contact_model=contact.get("model", "hydroelastic"),
-              soft_foot_faces=contact.get("soft_foot_faces", 20), shank_sides=contact.get("shank_sides", 6))
+              **{k: contact[k] for k in ("soft_foot_faces", "shank_sides") if k in contact})
     return {m: foot_sinkage(m, TRIPOD_LOAD_N, **kw).sinkage_m for m in PRESETS}
 
 
@@ -121,12 +127,29 @@ def plant_rtf(contact: dict, seconds: float, commands) -> float:
     return plant_only("mattress", seconds, *commands, run_config(contact).sim)[0]
 
 
+def plant_rtfs(names, seconds: float, commands, repeats: int) -> dict:
+    """Each candidate's plant RTF, the candidates interleaved ``repeats`` times (A B C A B C ...)
+    so that the machine's drift during the call hits them alike: {name: [rtf per round]}."""
+    out = {n: [] for n in names}
+    for _ in range(repeats):
+        for n in names:
+            out[n].append(plant_rtf(CANDIDATES[n], seconds, commands))
+    return out
+
+
+def choose(settings: dict):
+    """The fastest (median plant RTF) setting that meets every criterion, or None."""
+    passing = [n for n, v in settings.items() if v["passes"]]
+    return max(passing, key=lambda n: settings[n]["plant_rtf"]) if passing else None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter walks (a smoke run, not a verdict)")
     ap.add_argument("--footfalls", type=int, default=150)
     ap.add_argument("--mixed-seconds", type=float, default=70.0)
     ap.add_argument("--plant-seconds", type=float, default=8.0)
+    ap.add_argument("--plant-repeats", type=int, default=3, help="interleaved rounds of the plant RTF (median)")
     ap.add_argument("--candidates", default=",".join(CANDIDATES))
     args = ap.parse_args(argv)
     if args.quick:
@@ -148,7 +171,6 @@ def main(argv=None) -> int:
         walk = mattress_walk(contact, args.footfalls)
         print(f"{name}: mixed-terrain walk ...", file=sys.stderr, flush=True)
         mixed = mixed_walk(contact, args.mixed_seconds)
-        rtf = plant_rtf(contact, args.plant_seconds, commands)
         if name == REFERENCE:
             ref = {"walk": walk, "mixed": mixed}
         k_err = [k / r - 1 for k, r in zip(walk["per_leg_mean_K"], ref["walk"]["per_leg_mean_K"])]
@@ -163,12 +185,14 @@ def main(argv=None) -> int:
         out[name] = {"contact": contact, "sinkage_m": s, "soft_sinkage_rel_error": soft_err,
                      "rigid_sinkage_abs_error_m": rigid_err, "mattress_walk": walk, "per_leg_K_rel_error": k_err,
                      "mixed_terrain": {k: v for k, v in mixed.items() if k != "rows"}, "calls": calls,
-                     "plant_rtf": rtf, "criteria": ok, "passes": all(ok.values())}
-        print(f"{name}: plant RTF {rtf:.2f}, K error {np.round(k_err, 3).tolist()}, calls changed "
+                     "criteria": ok, "passes": all(ok.values())}
+        print(f"{name}: K error {np.round(k_err, 3).tolist()}, calls changed "
               f"{calls['changed']} ({calls['changed_away_from_borders']} away from borders), passes {all(ok.values())}",
               file=sys.stderr, flush=True)
-    passing = [n for n in names if out[n]["passes"]]
-    chosen = max(passing, key=lambda n: out[n]["plant_rtf"]) if passing else None
+    print("plant RTF, every candidate interleaved ...", file=sys.stderr, flush=True)
+    for name, rtfs in plant_rtfs(names, args.plant_seconds, commands, args.plant_repeats).items():
+        out[name]["plant_rtf"], out[name]["plant_rtf_rounds"] = float(np.median(rtfs)), rtfs
+    chosen = choose(out)
     print(json.dumps({"reference": REFERENCE, "fine_sinkage_reference": {"time_step_s": 0.0005, "resolution_hint_m": 0.005,
                                                                          "sinkage_m": fine},
                       "criteria": "soft sinkage and per-leg K within 5 %, rigid sinkage within 1 mm, "

@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 
-def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None):
+def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None, overrides=()):
     """The main job's run (tercap_drake.runs.run.Run, as `tercap explore` builds it) for
     ``seconds``, logging the gait's commands."""
     from pydrake.systems.primitives import VectorLogSink
@@ -39,7 +39,8 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_
     from tercap_drake.runs import run as runs
 
     sc = scn.load_scenario(scenario_name)
-    cfg = load_run_config(config_path)
+    from tercap_drake.config import parse_assignment
+    cfg = load_run_config(config_path, [parse_assignment(text) for text in overrides])
     if not cfg.planner.planner.distance_budget:
         cfg.planner.planner.distance_budget = 12.0
     log = []
@@ -104,13 +105,15 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-replay", action="store_true", help="closed loop without the Meshcat replay recording")
     ap.add_argument("--config", default=None, help="run configuration YAML for the closed loop and the plant")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="set one configuration key after --config (repeatable), as tercap's --set")
     args = ap.parse_args(argv)
     runs = {"closed_loop": [], "plant_only": [], "reference_plant": []}
     walls = {k: [] for k in runs}
     waits = []  # wall seconds the closed loop waited for its planner worker, per repeat
     for i in range(args.repeats):
         rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay,
-                                                 config_path=args.config)
+                                                 config_path=args.config, overrides=args.set)
         runs["closed_loop"].append(rtf)
         walls["closed_loop"].append(wall)
         waits.append(info["planner_wait_s"])
@@ -138,6 +141,8 @@ def main(argv=None) -> int:
         "replay_recording": not args.no_replay,
         "time_step_s": cfg.sim.time_step,
         "foot_geometry": cfg.sim.contact.foot_geometry,
+        "soft_foot_faces": cfg.sim.contact.soft_foot_faces,
+        "shank_sides": cfg.sim.contact.shank_sides,
         "closed_loop": info,
         "runs": runs,
     }

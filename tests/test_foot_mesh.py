@@ -43,7 +43,7 @@ def test_mesh_sizes_out_of_range_are_refused():
         fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, 2)
 
 
-@pytest.mark.parametrize("sides", [6, 4])
+@pytest.mark.parametrize("sides", [6, 4, 3])
 def test_shank_mesh_is_a_closed_prism_with_the_cylinders_volume(sides):
     V, F = fm.shank_mesh(daisy_model.SHANK_RADIUS, daisy_model.SHANK_LENGTH, sides)
     assert len(V) == 2 * sides
@@ -53,7 +53,7 @@ def test_shank_mesh_is_a_closed_prism_with_the_cylinders_volume(sides):
     np.testing.assert_allclose(V[:, 2].min(), -0.5 * daisy_model.SHANK_LENGTH)
 
 
-@pytest.mark.parametrize("faces, sides", [(20, 6), (8, 4)])
+@pytest.mark.parametrize("faces, sides", [(20, 4), (20, 6), (8, 4)])
 @pytest.mark.parametrize("material", ["mattress", "foam"])
 def test_meshes_sink_into_soft_ground_as_the_fine_sphere_does(material, faces, sides):
     """Drake's hydroelastic contact: the icosahedron (or octahedron) + prism against the sphere +

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SHANK_SIDES = 6
+SHANK_SIDES = 4  # the default: benchmarks/contact_settings.py chose it (6, 4 and 3 sides read alike; 4 and 3 run alike)
 
 
 def icosahedron() -> tuple[np.ndarray, np.ndarray]:
