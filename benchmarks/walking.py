@@ -29,9 +29,12 @@ import time
 import numpy as np
 
 
-def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_path=None, overrides=()):
+def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=None):
     """The main job's run (tercap_drake.runs.run.Run, as `tercap explore` builds it) for
-    ``seconds``, logging the gait's commands."""
+    ``seconds``, logging the gait's commands. ``config``: a RunConfig (default: the defaults;
+    not modified)."""
+    import copy
+
     from pydrake.systems.primitives import VectorLogSink
 
     from tercap_drake.robot import scenario as scn
@@ -39,8 +42,7 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config_
     from tercap_drake.runs import run as runs
 
     sc = scn.load_scenario(scenario_name)
-    from tercap_drake.config import parse_assignment
-    cfg = load_run_config(config_path, [parse_assignment(text) for text in overrides])
+    cfg = copy.deepcopy(config) if config is not None else load_run_config()
     if not cfg.planner.planner.distance_budget:
         cfg.planner.planner.distance_budget = 12.0
     log = []
@@ -104,16 +106,16 @@ def main(argv=None) -> int:
                     "after the gait's start delay)")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-replay", action="store_true", help="closed loop without the Meshcat replay recording")
-    ap.add_argument("--config", default=None, help="run configuration YAML for the closed loop and the plant")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="set one configuration key after --config (repeatable), as tercap's --set")
+    from tercap_drake.cli import common
+    common.add_config_args(ap)  # --config and --set, as tercap's: for the closed loop and the plant
     args = ap.parse_args(argv)
+    config = common.run_config(args)
     runs = {"closed_loop": [], "plant_only": [], "reference_plant": []}
     walls = {k: [] for k in runs}
     waits = []  # wall seconds the closed loop waited for its planner worker, per repeat
     for i in range(args.repeats):
         rtf, wall, t, v, cfg, info = closed_loop(args.scenario, args.seconds, replay=not args.no_replay,
-                                                 config_path=args.config, overrides=args.set)
+                                                 config=config)
         runs["closed_loop"].append(rtf)
         walls["closed_loop"].append(wall)
         waits.append(info["planner_wait_s"])

@@ -19,6 +19,20 @@ def full_length() -> bool:
     return FULL
 
 
+@pytest.fixture(scope="session")
+def load_benchmark():
+    """``load_benchmark(name)``: the script benchmarks/NAME.py as a module (benchmarks/ is a
+    folder of scripts, not a package)."""
+    import importlib.util
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(f"benchmark_{name}", ROOT / "benchmarks" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    return load
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _private_data_dir(tmp_path_factory):
     """Tests never read or write the user's installed stiffness scale (tercap calibrate --install)."""

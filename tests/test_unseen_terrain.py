@@ -192,13 +192,8 @@ def test_a_jump_in_a_stiff_ramp_is_read_and_in_a_soft_one_rejected():
     assert extract(modified(gap, t=t), CFG, timing=T15).reject_reason == "discontinuity"
 
 
-def test_unseen_terrain_benchmark_summary_and_table():
-    import importlib.util
-    import pathlib
-    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "unseen_terrain.py"
-    spec = importlib.util.spec_from_file_location("unseen_terrain", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+def test_unseen_terrain_benchmark_summary_and_table(load_benchmark):
+    bench = load_benchmark("unseen_terrain")
     row = dict(seed=101, scenario="physics_101", size_m=[3.9, 3.2], layer_m=0.158, majority="foam", planks=2,
                plate_depths_m=[0.012, 0.023], plates_under=["foam", "mattress"], recall=1.0, objects_found=2,
                objects=2, false_positive_blobs=0, false_positive_blobs_strict=1, iou_stiff=0.5, iou_stiff_walked=0.6,
@@ -213,16 +208,6 @@ def test_unseen_terrain_benchmark_summary_and_table():
     table = bench.table([row, {"seed": 103, "scenario": "physics_103", "error": "boom"}])
     assert "| physics_101 | 3.90 x 3.20 | foam 15.8 cm | 2 | 1.2 cm foam, 2.3 cm mattress | 2 of 2 | 0 (1) | 0.60 | 14.0 |" in table
     assert "physics_103 | error: boom" in table
-
-
-def _bench(name):
-    import importlib.util
-    import pathlib
-    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _synthetic_run(tmp_path, scenario, readings):
@@ -243,11 +228,11 @@ def _synthetic_run(tmp_path, scenario, readings):
     return tmp_path
 
 
-def test_map_resolution_benchmark_scores_variants_and_the_contact_patch_oracle(tmp_path):
+def test_map_resolution_benchmark_scores_variants_and_the_contact_patch_oracle(tmp_path, load_benchmark):
     """benchmarks/map_resolution.py on footfalls read from the ground truth of a built-in arena:
     every variant finds every object; readings called rigid just off a plate's edge (a foot
     straddling it) are the ones the oracle moves, and moving them can only sharpen the map."""
-    bench = _bench("map_resolution")
+    bench = load_benchmark("map_resolution")
     sc = scn.load_scenario("majority_mattress")
     truth = scn.ground_truth(sc)
     W, H = sc.arena.size

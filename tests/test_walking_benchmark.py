@@ -1,24 +1,14 @@
 """benchmarks/walking.py (issue 18's speed benchmark) in a short form: the JSON keys the issue
 names, and figures that agree with each other. No timing is asserted (shared machines)."""
 
-import importlib.util
 import json
-import pathlib
 
 import pytest
 
 
-def _walking():
-    path = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "walking.py"
-    spec = importlib.util.spec_from_file_location("walking_benchmark", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.slow
-def test_walking_benchmark_prints_the_issue_keys(capsys):
-    walking = _walking()
+def test_walking_benchmark_prints_the_issue_keys(capsys, load_benchmark):
+    walking = load_benchmark("walking")
     assert walking.main(["--seconds", "3", "--no-replay", "--set", "sim.contact.shank_sides=5"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("closed_loop_rtf", "plant_only_rtf", "reference_plant_rtf", "speedup_vs_reference", "python_share"):

@@ -297,7 +297,6 @@ class TrackingCameraSim(LeafSystem):
         self.config = config
         self.X_MO = localisation.X_MO.to_rigid_transform()
         self.X_PB = localisation.X_PB.to_rigid_transform()
-        self._X_OM, self._X_BP = self.X_MO.inverse(), self.X_PB.inverse()
         self._noisy = bool(config.position_std or config.position_drift or any(config.rpy_std)
                            or any(config.rpy_drift))
         self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
@@ -310,16 +309,15 @@ class TrackingCameraSim(LeafSystem):
 
     def _sample(self, context, state):
         x = context.get_discrete_state(self._xd).value()
+        k = int(round(x[0]))
         X_WB = self.get_input_port(0).Eval(context)
         if self._noisy:
-            drift, err = camera_noise(self.config, int(round(x[0])), x[1:7])
+            drift, err = camera_noise(self.config, k, x[1:7])
             X_WB = perturb_pose(X_WB, err[:3], err[3:])
         else:  # an ideal camera (the default): the truth, through the frame chain
             drift = x[1:7]
-        xn = state.get_mutable_discrete_state(self._xd).get_mutable_value()
-        xn[0], xn[1:7] = x[0] + 1.0, drift
-        # camera_pose_from_body (eq. 1 solved for the camera), with the two fixed inverses kept
-        state.get_mutable_abstract_state(self._X_OP).set_value(self._X_OM @ X_WB @ self._X_BP)
+        state.get_mutable_discrete_state(self._xd).set_value(np.concatenate([[k + 1], drift]))
+        state.get_mutable_abstract_state(self._X_OP).set_value(camera_pose_from_body(self.X_MO, X_WB, self.X_PB))
 
     def CalcX_OP(self, context, output):
         output.set_value(context.get_abstract_state(self._X_OP).get_value())

@@ -27,7 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 
-SHANK_SIDES = 4  # the default: benchmarks/contact_settings.py chose it (6, 4 and 3 sides read alike; 4 and 3 run alike)
+# The defaults of sim.contact.soft_foot_faces and sim.contact.shank_sides (benchmarks/contact_settings.py
+# chose them: 6, 4 and 3 shank sides read alike, 4 and 3 run alike; 8 foot faces read the mattress soft).
+FOOT_FACES = 20
+SHANK_SIDES = 4
 
 
 def icosahedron() -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +75,7 @@ def _rotation_taking(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(3) + K + K @ K / (1.0 + c)
 
 
-def foot_mesh(radius: float, down=(0.0, 0.0, -1.0), faces: int = 20) -> tuple[np.ndarray, np.ndarray]:
+def foot_mesh(radius: float, down=(0.0, 0.0, -1.0), faces: int = FOOT_FACES) -> tuple[np.ndarray, np.ndarray]:
     """The foot's soft-ground contact mesh, centred on the ball's centre: an icosahedron (or with
     ``faces`` 8 an octahedron) with the volume of a sphere of ``radius``, a face's normal along
     ``down`` (in the mesh's frame)."""

@@ -34,6 +34,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 
 from tercap_drake.config import field
+from tercap_drake.robot import foot_mesh as fm
 from tercap_drake.robot import scenario as scn
 
 FOOT_FRICTION = 1.0
@@ -51,8 +52,8 @@ class ContactConfig:
     foot_geometry: str = "mesh"
     # The "mesh" feet's polyhedra: the foot's number of faces (20 icosahedron, 8 octahedron) and
     # the shank prism's sides. Fewer faces, fewer contact constraints: a faster plant.
-    soft_foot_faces: int = 20
-    shank_sides: int = 4
+    soft_foot_faces: int = fm.FOOT_FACES
+    shank_sides: int = fm.SHANK_SIDES
     foot_resolution_hint: float = field(0.005, rule="positive")   # [m] tessellation of the model's sphere feet
     foot_point_stiffness: float = field(1.0e6, rule="positive")   # feet's own share in point contact (combined in series)
     seamless: bool = True                 # one volume per material (False: one box per tile)
@@ -350,11 +351,10 @@ def set_foot_contact(plant, scene_graph, foot_geometry_ids, config: ContactConfi
 
 
 def contact_mesh_shapes(foot_radius: float, shank_radius: float, shank_length: float, down_G=(0.0, 0.0, -1.0),
-                        faces: int = 20, shank_sides: int = 4):
+                        faces: int = fm.FOOT_FACES, shank_sides: int = fm.SHANK_SIDES):
     """The foot's and shank's soft-ground contact meshes (tercap_drake.robot.foot_mesh) as Drake Mesh
     shapes: the foot (``faces`` faces) with a face along ``down_G`` (its stance direction in the
     geometry frame), the shank a ``shank_sides`` prism."""
-    from tercap_drake.robot import foot_mesh as fm
 
     def shape(V, F, name):
         return Mesh(InMemoryMesh(mesh_file=MemoryFile(fm.obj_text(V, F), ".obj", name)))
