@@ -55,8 +55,13 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
     run = runs.Run(runs.RunSpec("explore", cfg, sc, planner=True, duration=seconds, stop_when_done=False,
                                 replay="replay.html" if replay else None, add_systems=add_command_log))
     w0 = time.perf_counter()
-    run.advance()
+    timing = run.advance()
     wall = time.perf_counter() - w0
+    if timing["error"] or timing["fell"] or timing["interrupted"] or timing["sim_time_s"] < seconds - 1e-6:
+        # (a failed replan or a fall ends the run early: its RTF would measure nothing)
+        run.close()
+        raise RuntimeError(f"walking benchmark: the closed loop stopped at t = {timing['sim_time_s']:.2f} s of "
+                           f"{seconds:g} s: {timing['error'] or ('the robot fell' if timing['fell'] else 'interrupted')}")
     status = run.eval(run.pipe.planner, "planner_status")
     data = log[0].FindLog(run.simulator.get_context())
     rows = run.footfall_log.rows

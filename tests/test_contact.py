@@ -212,3 +212,32 @@ def test_estimator_reads_non_finite_forces_as_unknown_contact():
             assert np.isnan(c[[0, 2]]).all() and c[[1, 3, 4, 5]].tolist() == [1.0] * 4
         else:
             assert c.tolist() == [1.0] * 6
+
+
+@pytest.mark.parametrize("config", [ContactConfig(), ContactConfig(hysteresis=True, f_on=6.0, f_off=2.0),
+                                    ContactConfig(f_c=3.0, release_samples=3),
+                                    ContactConfig(mode="sensor", r_c=[0.1, 0.2, 0.1, 0.3, 0.1, 0.1],
+                                                  release_samples=2)])
+def test_compiled_estimator_update_equals_the_readable_steps(config):
+    """The system's one compiled tick (estimator_update) against estimate_contact, release_after
+    and unknown_legs over a random 400-tick signal with NaN bursts."""
+    from tercap_drake.perception.contact import (estimate_contact, estimator_update, release_after,
+                                                 unknown_legs)
+    rng = np.random.default_rng(7)
+    n = 18 if config.mode == "grf" else 6
+    c_prev, m_prev = np.zeros(6), np.zeros(6)
+    c_ref, m_ref = np.zeros(6), np.zeros(6)
+    seen = set()
+    for k in range(400):
+        signal = rng.uniform(-2.0, 9.0, n) if config.mode == "grf" else rng.uniform(0.0, 0.4, n)
+        if k % 37 in (5, 6):
+            signal[rng.integers(0, n, 3)] = np.nan
+        previous = c_ref > 0.5
+        raw = estimate_contact(config, signal, previous)
+        c, m_ref = release_after(raw, previous, m_ref, int(config.release_samples))
+        c_ref = np.where(unknown_legs(config, signal), np.nan, c.astype(float))
+        c_prev, m_prev = estimator_update(config, signal, c_prev, m_prev)
+        np.testing.assert_array_equal(c_prev, c_ref)
+        np.testing.assert_array_equal(m_prev, m_ref)
+        seen.update(np.nan_to_num(c_ref, nan=-1).tolist())
+    assert seen == {-1.0, 0.0, 1.0}  # contact, none and unknown all happened

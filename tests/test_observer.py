@@ -86,9 +86,13 @@ def test_leaf_system_removes_leg_inertia_with_the_backward_difference_of_v():
     np.testing.assert_allclose(sys.GetOutputPort("F_B").Eval(ctx), observe(q, v2, tau, X)[3].ravel(), atol=1e-12)
 
 
-def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot():
+@pytest.mark.parametrize("seed, speed", [(0, 1.0), (1, 1.0), (2, 4.0), (3, 0.0)])
+def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot(seed, speed):
     """Against Drake's own inverse dynamics of the (floating) Daisy model with the chassis at
-    rest: the joint rows of CalcInverseDynamics equal LegDynamics.torques."""
+    rest: the joint rows of CalcInverseDynamics equal LegDynamics.torques (our compiled
+    Newton-Euler pass), at random postures, with fast joints (Coriolis and centrifugal terms)
+    and with none (the mass matrix alone)."""
+    RNG = np.random.default_rng(seed)
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import MultibodyForces
@@ -98,7 +102,7 @@ def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot():
     plant.mutable_gravity_field().set_gravity_vector([0, 0, 0])
     plant.Finalize()
     ctx = plant.CreateDefaultContext()
-    q, v, vd = d.nominal_joint_positions() + RNG.uniform(-0.2, 0.2, 18), RNG.normal(size=18), RNG.normal(size=18)
+    q, v, vd = d.nominal_joint_positions() + RNG.uniform(-0.6, 0.6, 18), speed * RNG.normal(size=18), RNG.normal(size=18)
     joints = [plant.GetJointByName(n) for n in d.joint_names()]
     qi, vi = [j.position_start() for j in joints], [j.velocity_start() for j in joints]
     qq, vv, aa = plant.GetPositions(ctx), np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
@@ -107,6 +111,30 @@ def test_leg_dynamics_is_drakes_inverse_dynamics_of_the_welded_robot():
     plant.SetVelocities(ctx, vv)
     tau = plant.CalcInverseDynamics(ctx, aa, MultibodyForces(plant))[vi]
     np.testing.assert_allclose(LegDynamics().torques(q, v, vd), tau, rtol=1e-9, atol=1e-9)
+
+
+def test_compiled_observer_pass_equals_the_readable_one():
+    """The LeafSystem's one compiled pass (daisy.observe_all) against ``observe`` with
+    LegDynamics' torques, with and without the inertial terms, on a tilted body; NaN feedback
+    on one leg gives that leg NaN and the others the quasi-static estimate."""
+    X = RigidTransform(RollPitchYaw(0.1, -0.2, 2.0), [1.5, -0.5, 0.25])
+    R, p = X.rotation().matrix(), X.translation()
+    g = np.array([0.0, 0.0, -d.GRAVITY])
+    dyn = LegDynamics()
+    for trial in range(5):
+        q = d.nominal_joint_positions() + RNG.uniform(-0.3, 0.3, 18)
+        v, tau, vdot = RNG.normal(size=18), RNG.normal(0, 5, size=18), RNG.normal(0, 10, size=18)
+        if trial == 4:
+            q[3:6] = np.nan
+        cases = [(observe(q, v, tau, X), d.observe_all(q, v, tau, R, p, g, 1e-6)),
+                 (observe(q, v, tau, X, None if trial == 4 else dyn.torques(q, v, vdot)),
+                  d.observe_all(q, v, tau, R, p, g, 1e-6, vdot, dyn.params))]
+        for expected, got in cases:
+            expected = np.array(expected)
+            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+            assert np.array_equal(np.isnan(got), np.isnan(expected))
+    assert np.isnan(got[3, 1]).all() and np.isfinite(got[3, [0, 2, 3, 4, 5]]).all()
+    assert np.abs(cases[0][1][3] - cases[1][1][3])[[0, 2, 3, 4, 5]].max() == 0.0  # NaN: no inertia
 
 
 @pytest.mark.parametrize("scenario", ["flat_floor", "mattress"])

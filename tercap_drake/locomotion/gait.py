@@ -510,9 +510,12 @@ class TripodGaitController(LeafSystem):
         # First-order hold between control ticks: q_d advances with v_d, so the joint PD sees a
         # smooth reference even when the plant's step does not divide the control period
         # (a plain zero-order hold puts torque spikes into the measured efforts).
+        # (written in place: the plant reads this at every step, ~480 times a simulated second)
         x = self._disc(context)
         tau = min(max(context.get_time() - x[47], 0.0), self.config.dt)  # x[47]: tick time
-        output.SetFromVector(np.concatenate([x[:18] + tau * x[18:36], x[18:36]]))
+        out = output.get_mutable_value()
+        out[:] = x[:36]
+        out[:18] += tau * x[18:36]
 
     def _next_half_cycle(self, gs: "_GaitState", pose) -> bool:
         """Choose what follows a finished half cycle; False means stand still."""

@@ -23,7 +23,9 @@ function of the context, reproducible bit for bit.
 """
 
 import dataclasses
+import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
@@ -121,6 +123,37 @@ def release_after(c_raw, previous, misses, n: int) -> tuple[np.ndarray, np.ndarr
     return c, np.where(c & ~c_raw, misses, 0)
 
 
+def estimator_update(config: ContactConfig, signal, previous, misses) -> tuple[np.ndarray, np.ndarray]:
+    """One tick of the estimator as the system runs it: (B, misses) from the signal (F_B or the
+    sensor readings), the previous B (NaN: unknown, read as no contact) and the miss counts.
+    ``estimate_contact``, ``release_after`` and ``unknown_legs`` in one compiled pass (B is NaN
+    where the signal is not finite); the three numpy steps cost ~0.06 ms a tick in the loop."""
+    return _estimator_update(np.ascontiguousarray(signal, float), config.mode == "grf",
+                             np.ascontiguousarray(previous, float), np.ascontiguousarray(misses, float),
+                             float(config.f_c), bool(config.hysteresis), float(config.f_on), float(config.f_off),
+                             np.asarray(config.r_c, float), int(config.release_samples))
+
+
+@numba.njit(cache=True, nogil=True)
+def _estimator_update(signal, grf, previous, misses, f_c, hysteresis, f_on, f_off, r_c, n):
+    out = np.empty(NUM_LEGS)
+    missed = np.empty(NUM_LEGS)
+    for i in range(NUM_LEGS):
+        x = signal[3 * i + 2] if grf else signal[i]
+        prev = previous[i] > 0.5
+        if not grf:
+            raw = x > r_c[i]
+        elif hysteresis:
+            raw = x >= f_off if prev else x > f_on
+        else:
+            raw = x > f_c
+        m = misses[i] + 1.0 if (prev and not raw) else 0.0
+        c = raw or (prev and m < n)
+        missed[i] = m if (c and not raw) else 0.0
+        out[i] = (1.0 if c else 0.0) if math.isfinite(x) else math.nan
+    return out, missed
+
+
 def contact_forces(contact_results: ContactResults, points: bool = False):
     """Every force in ``contact_results`` on both geometries of its pair: (ids_on, ids_other,
     f (n, 3) on ``ids_on``'s body in W, and with ``points`` where it acts (n, 3), else None).
@@ -206,15 +239,12 @@ class ContactEstimator(LeafSystem):
         self.DeclareStateOutputPort("contact", self._xd)
 
     def _update(self, context, state):
-        previous = context.get_discrete_state(self._xd).value() > 0.5
-        c = estimate_contact(self.config, self._u.Eval(context), previous)
-        c, misses = release_after(c, previous, context.get_discrete_state(self._misses).value(),
-                                  int(self.config.release_samples))
-        unknown = unknown_legs(self.config, self._u.Eval(context))
         # Non-finite feedback: contact unknown (NaN). The EFSM reads it as no contact, but not as
         # the foot seen in the air, so a stance resumed after the burst is no landing.
-        state.get_mutable_discrete_state(self._xd).SetFromVector(np.where(unknown, np.nan, c.astype(float)))
-        state.get_mutable_discrete_state(self._misses).SetFromVector(misses.astype(float))
+        c, misses = estimator_update(self.config, self._u.Eval(context), context.get_discrete_state(self._xd).value(),
+                                     context.get_discrete_state(self._misses).value())
+        state.get_mutable_discrete_state(self._xd).SetFromVector(c)
+        state.get_mutable_discrete_state(self._misses).SetFromVector(misses)
 
 
 class ContactSensorSim(LeafSystem):

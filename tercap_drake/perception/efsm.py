@@ -283,14 +283,16 @@ def nonfinite_legs(p_MF, F_B) -> tuple:
 
 class _Memory:
     """The EFSM's abstract state: the recorder, the outbox (an immutable tuple) and the number
-    of ticks with non-finite feedback."""
+    of ticks with non-finite feedback. Never changed once made (an update stores a new one,
+    with its own copy of the recorder), so Drake's copies of the state, two per update, can
+    share it: copying the recorder there cost ~15 us a tick."""
     __slots__ = ("recorder", "outbox", "nonfinite")
 
     def __init__(self, recorder, outbox=(), nonfinite=0):
         self.recorder, self.outbox, self.nonfinite = recorder, outbox, nonfinite
 
     def __deepcopy__(self, memo):
-        return _Memory(self.recorder.__deepcopy__(memo), self.outbox, self.nonfinite)
+        return self
 
 
 class EndEffectorStateMachine(LeafSystem):

@@ -26,6 +26,7 @@ feedback) gets NaN forces rather than a division by ~0.
 import dataclasses
 import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -34,6 +35,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from tercap_drake.config import MAX_RATE_HZ, field
 from tercap_drake.robot import daisy as d
 from tercap_drake.robot.daisy_kernels import foot_forces as foot_forces_kernel
+from tercap_drake.robot.daisy_kernels import leg_inverse_dynamics
 
 GRAVITY_M = np.array([0.0, 0.0, -d.GRAVITY])
 SINGULAR_DET = 1e-6  # m^3; the nominal stance has |det J| ~ 0.03
@@ -49,37 +51,72 @@ class ObserverConfig:
 
 class LegDynamics:
     """Joint torques that move the legs themselves, ``M(q) vdot + C(q, v) v`` (18), from the
-    Daisy model (``models/daisy/daisy.sdf``) with the chassis welded and gravity off (gravity
-    is ``daisy.gravity_torques_all``'s part). The mass matrix includes Drake's reflected rotor
-    inertia of the actuators, which the simulated and the real joints both have to drive."""
+    Daisy model (``models/daisy/daisy.sdf``) with the chassis held still and gravity off
+    (gravity is ``daisy.gravity_torques_all``'s part). The mass matrix includes Drake's reflected
+    rotor inertia of the actuators, which the simulated and the real joints both have to drive.
+
+    The model's joint frames, axes, spatial inertias and reflected inertias are read once from a
+    Drake ``MultibodyPlant``; each call is then a compiled recursive Newton-Euler pass
+    (``daisy_kernels.leg_inverse_dynamics``, ~2 us, where the plant's own ``CalcInverseDynamics``
+    through pybind took ~15 us alone and ~55 us inside the running loop). Tests hold it to
+    Drake's inverse dynamics of the floating robot."""
 
     def __init__(self):
         from pydrake.multibody.parsing import Parser
         from pydrake.multibody.plant import MultibodyPlant
-        from pydrake.multibody.tree import MultibodyForces
 
         from tercap_drake.robot import daisy_model
         plant = MultibodyPlant(0.0)
         Parser(plant).AddModels(str(daisy_model.MODEL_PATH))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("chassis"))
-        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
         plant.Finalize()
-        self._plant, self._context = plant, plant.CreateDefaultContext()
-        joints = [plant.GetJointByName(n) for n in d.joint_names()]
-        self._qi = np.array([j.position_start() for j in joints])
-        self._vi = np.array([j.velocity_start() for j in joints])
-        nq = plant.num_positions()
-        self._x = np.zeros(nq + plant.num_velocities())
-        self._xi = np.concatenate([self._qi, nq + self._vi])
-        self._a = np.zeros(plant.num_velocities())
-        self._no_forces = MultibodyForces(plant)  # gravity is off: inverse dynamics is M vdot + C v
+        self.params = _chain_parameters(plant)
 
     def torques(self, q, v, vdot) -> np.ndarray:
-        # One inverse-dynamics call (~50 us) instead of the mass matrix and the bias term (~80 us)
-        self._x[self._xi] = np.concatenate([q, v])
-        self._plant.SetPositionsAndVelocities(self._context, self._x)
-        self._a[self._vi] = vdot
-        return self._plant.CalcInverseDynamics(self._context, self._a, self._no_forces)[self._vi]
+        return leg_inverse_dynamics(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+                                    np.ascontiguousarray(vdot, float), *self.params)
+
+
+def _chain_parameters(plant):
+    """The six 3-joint chains of a Daisy plant as ``leg_inverse_dynamics`` reads them."""
+    R_PF, p_PF, axis = np.zeros((6, 3, 3, 3)), np.zeros((6, 3, 3)), np.zeros((6, 3, 3))
+    mass, com, inertia = np.zeros((6, 3)), np.zeros((6, 3, 3)), np.zeros((6, 3, 3, 3))
+    reflected = np.zeros(d.NUM_JOINTS)
+    by_joint = {plant.get_joint_actuator(i).joint().name(): plant.get_joint_actuator(i)
+                for i in plant.GetJointActuatorIndices()}
+    names = d.joint_names()
+    for k, name in enumerate(names):
+        leg, j = divmod(k, d.JOINTS_PER_LEG)
+        joint = plant.GetJointByName(name)
+        X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()  # in the parent body's frame
+        if j > 0:  # re-expressed in the parent joint's child frame M (the RNEA's body frame)
+            X_PF = plant.GetJointByName(names[k - 1]).frame_on_child().GetFixedPoseInBodyFrame().inverse() @ X_PF
+        X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        M_CMo_M = (joint.frame_on_child().body().default_spatial_inertia()
+                   .Shift(X_CM.translation()).ReExpress(X_CM.rotation().inverse()))
+        R_PF[leg, j], p_PF[leg, j] = X_PF.rotation().matrix(), X_PF.translation()
+        axis[leg, j] = joint.revolute_axis()
+        mass[leg, j], com[leg, j] = M_CMo_M.get_mass(), M_CMo_M.get_com()
+        inertia[leg, j] = M_CMo_M.CalcRotationalInertia().CopyToFullMatrix3()
+        reflected[k] = by_joint[name].default_reflected_inertia() if name in by_joint else 0.0
+    return R_PF, p_PF, axis, mass, com, inertia, reflected
+
+
+@numba.njit(cache=True, nogil=True)
+def remember_velocity(old, v, t):
+    """The observer's discrete state after a tick at time ``t`` with velocity ``v``: [v (18),
+    vdot (18), t, 1], ``vdot = (v - v_prev) / (t - t_prev)`` once a previous tick is known
+    (zero before, and zero for a non-finite value: NaN feedback gets no inertia)."""
+    n = v.shape[0]
+    x = np.empty(2 * n + 2)
+    dt = t - old[2 * n]
+    known = old[2 * n + 1] > 0.5 and dt > 1e-9
+    for i in range(n):
+        a = (v[i] - old[i]) / dt if known else 0.0
+        x[i] = v[i]
+        x[n + i] = a if math.isfinite(a) else 0.0
+    x[2 * n], x[2 * n + 1] = t, 1.0
+    return x
 
 
 def foot_forces(q: np.ndarray, tau: np.ndarray, R_MB: np.ndarray, tau_a=None, J=None) -> np.ndarray:
@@ -151,24 +188,18 @@ class EndEffectorStateObserver(LeafSystem):
                     self._cache.Eval(ctx)[k].ravel()), prerequisites_of_calc=cache_ticket)
 
     def _Remember(self, context, state):
-        n = d.NUM_JOINTS
-        old = context.get_discrete_state_vector().get_value()
-        x = state.get_mutable_discrete_state().get_mutable_vector().get_mutable_value()
-        v, t = self._v.Eval(context), context.get_time()
-        dt = t - old[2 * n]
-        vdot = (v - old[:n]) / dt if old[-1] > 0.5 and dt > 1e-9 else np.zeros(n)
-        x[:n], x[n:2 * n] = v, np.where(np.isfinite(vdot), vdot, 0.0)  # NaN feedback: no inertia
-        x[2 * n:] = [t, 1.0]
-
-    def _tau_a(self, context, q, v):
-        n = d.NUM_JOINTS
-        vdot = context.get_discrete_state_vector().get_value()[n:2 * n]
-        if not math.isfinite(float(np.sum(q)) + float(np.sum(v))):
-            return None  # NaN feedback: the quasi-static estimate (NaN where it is NaN too)
-        return self._dyn.torques(q, v, vdot)
+        state.get_mutable_discrete_state().set_value(
+            remember_velocity(context.get_discrete_state_vector().get_value(), self._v.Eval(context), context.get_time()))
 
     def _CalcObservation(self, context, value):
-        q, v = self._q.Eval(context), self._v.Eval(context)
-        tau_a = self._tau_a(context, q, v) if self._dyn is not None else None
-        obs = observe(q, v, self._tau.Eval(context), self._X.Eval(context), tau_a)
-        value.set_value(np.array(obs))
+        # One compiled pass with observe's numbers (tests/test_observer.py): the numpy form and
+        # Drake's inverse dynamics through pybind cost ~0.15 ms a tick inside the running loop.
+        X_MB = self._X.Eval(context)
+        if self._dyn is None:
+            vdot = chain = None
+        else:
+            vdot = context.get_discrete_state_vector().get_value()[d.NUM_JOINTS:2 * d.NUM_JOINTS]
+            chain = self._dyn.params
+        value.set_value(d.observe_all(self._q.Eval(context), self._v.Eval(context), self._tau.Eval(context),
+                                      X_MB.rotation().matrix(), X_MB.translation(), GRAVITY_M, SINGULAR_DET,
+                                      vdot, chain))

@@ -399,6 +399,25 @@ def gravity_torques_all(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
                               LINK_LENGTHS[0], SHOULDER_HEIGHT, _BODY_MASS, _BODY_COM)
 
 
+#: A leg chain for ``observe_all`` without dynamics (the kernel's arguments keep one type).
+_NO_CHAIN = (np.tile(np.eye(3), (6, 3, 1, 1)), np.zeros((6, 3, 3)), np.zeros((6, 3, 3)), np.zeros((6, 3)),
+             np.zeros((6, 3, 3)), np.zeros((6, 3, 3, 3)), np.zeros(NUM_JOINTS))
+
+
+def observe_all(q, v, tau, R_MB, p_MB, g_M, singular_det: float, vdot=None, chain=None) -> np.ndarray:
+    """The end-effector state observer's kinematics and statics in one compiled call:
+    ``[p_BF, p_MF, v_BF, F_B]`` (4x6x3) from joint feedback, the base pose (R_MB, p_MB) and
+    gravity in M (see ``tercap_drake.perception.observer.observe``, its readable form). With a
+    leg ``chain`` (``perception.observer.LegDynamics.params``) and ``vdot``, the legs' own
+    inertial torques are removed from the forces first."""
+    dynamics = chain is not None
+    return _k.observe(_q18(q), _q18(v), _q18(tau), np.ascontiguousarray(R_MB, float),
+                      np.ascontiguousarray(p_MB, float), np.ascontiguousarray(g_M, float),
+                      _q18(vdot) if dynamics else _q18(v), dynamics, *(chain if dynamics else _NO_CHAIN),
+                      MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL, SHOULDER_HEIGHT,
+                      _BODY_MASS, _BODY_COM, float(singular_det))
+
+
 def warm_up_kernels() -> float:
     """Load the compiled kernels (first call: ~0.25 s, from numba's cache) and return the seconds
     it took. Real-time loops call this before their clock starts: a first call inside the 250 Hz
@@ -410,4 +429,6 @@ def warm_up_kernels() -> float:
     inverse_kinematics_clamped(foot_positions_all(q))
     rhs = np.ascontiguousarray(gravity_torques_all(q, np.array([0.0, 0.0, -9.81])))
     _k.foot_forces(J, rhs, 1e-9)
+    z = np.zeros(NUM_JOINTS)
+    observe_all(q, z, z, np.eye(3), np.zeros(3), np.array([0.0, 0.0, -GRAVITY]), 1e-6)
     return time.perf_counter() - t0

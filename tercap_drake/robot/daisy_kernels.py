@@ -171,3 +171,121 @@ def inverse_kinematics_clamped(p_BF, mount_angles, mount_radii, sides, l1, l2, l
                 clamped[i] = True
             q[k] = min(max(v, lo[k]), hi[k])
     return q, clamped
+
+
+@numba.njit(inline="always", **_JIT)
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@numba.njit(**_JIT)
+def leg_inverse_dynamics(q, v, vdot, R_PF, p_PF, axis, mass, com, inertia, reflected):
+    """``M(q) vdot + C(q, v) v`` (18) of the six 3-joint legs on a chassis held still, gravity
+    off: recursive Newton-Euler along each leg (Featherstone's RNEA, body quantities in the
+    joints' child frames M). Per leg ``l`` and joint ``j``: ``R_PF[l, j]``, ``p_PF[l, j]`` the
+    joint's parent-side frame F in the parent's M frame (the chassis for j = 0); ``axis[l, j]``
+    the unit axis in F (= in M); ``mass``, ``com`` (in M), ``inertia`` (3x3 about M's origin, in
+    M) of the body the joint moves; ``reflected`` (18) the actuators' reflected rotor inertia,
+    which only adds ``reflected * vdot`` (as in Drake's mass matrix). Scalar code with no
+    temporaries: small numpy arrays inside a kernel cost more than the arithmetic."""
+    tau = np.empty(18)
+    R = np.empty((3, 3, 3))   # R[j]: body j's frame M in its parent's M frame
+    kin = np.zeros((4, 9))    # row j + 1: body j's angular velocity, angular acceleration,
+    #                           acceleration of its origin (row 0: the chassis, at rest)
+    for leg in range(6):
+        for j in range(3):
+            k = 3 * leg + j
+            s0, s1, s2 = axis[leg, j, 0], axis[leg, j, 1], axis[leg, j, 2]
+            c, sn = math.cos(q[k]), math.sin(q[k])
+            t = 1.0 - c
+            # Rodrigues' rotation about s by q, after the fixed pose of F on the parent
+            E = ((c + t * s0 * s0, t * s0 * s1 - sn * s2, t * s0 * s2 + sn * s1),
+                 (t * s0 * s1 + sn * s2, c + t * s1 * s1, t * s1 * s2 - sn * s0),
+                 (t * s0 * s2 - sn * s1, t * s1 * s2 + sn * s0, c + t * s2 * s2))
+            for r in range(3):
+                for col in range(3):
+                    R[j, r, col] = (R_PF[leg, j, r, 0] * E[0][col] + R_PF[leg, j, r, 1] * E[1][col]
+                                    + R_PF[leg, j, r, 2] * E[2][col])
+            p0, p1, p2 = p_PF[leg, j, 0], p_PF[leg, j, 1], p_PF[leg, j, 2]
+            w0, w1, w2 = kin[j, 0], kin[j, 1], kin[j, 2]
+            a0, a1, a2 = kin[j, 3], kin[j, 4], kin[j, 5]
+            x0, x1, x2 = _cross(a0, a1, a2, p0, p1, p2)
+            y0, y1, y2 = _cross(w0, w1, w2, p0, p1, p2)
+            z0, z1, z2 = _cross(w0, w1, w2, y0, y1, y2)
+            o0, o1, o2 = kin[j, 6] + x0 + z0, kin[j, 7] + x1 + z1, kin[j, 8] + x2 + z2
+            qd, qdd = v[k], vdot[k]
+            Rj = R[j]
+            wi0 = Rj[0, 0] * w0 + Rj[1, 0] * w1 + Rj[2, 0] * w2   # R^T w_parent
+            wi1 = Rj[0, 1] * w0 + Rj[1, 1] * w1 + Rj[2, 1] * w2
+            wi2 = Rj[0, 2] * w0 + Rj[1, 2] * w1 + Rj[2, 2] * w2
+            g0, g1, g2 = _cross(wi0, wi1, wi2, s0 * qd, s1 * qd, s2 * qd)
+            kin[j + 1, 0], kin[j + 1, 1], kin[j + 1, 2] = wi0 + s0 * qd, wi1 + s1 * qd, wi2 + s2 * qd
+            for r in range(3):
+                kin[j + 1, 3 + r] = Rj[0, r] * a0 + Rj[1, r] * a1 + Rj[2, r] * a2
+                kin[j + 1, 6 + r] = Rj[0, r] * o0 + Rj[1, r] * o1 + Rj[2, r] * o2
+            kin[j + 1, 3] += g0 + s0 * qdd
+            kin[j + 1, 4] += g1 + s1 * qdd
+            kin[j + 1, 5] += g2 + s2 * qdd
+        f0 = f1 = f2 = n0 = n1 = n2 = 0.0   # the wrench the child body needs (about its origin)
+        for j in range(2, -1, -1):
+            k = 3 * leg + j
+            w0, w1, w2 = kin[j + 1, 0], kin[j + 1, 1], kin[j + 1, 2]
+            a0, a1, a2 = kin[j + 1, 3], kin[j + 1, 4], kin[j + 1, 5]
+            o0, o1, o2 = kin[j + 1, 6], kin[j + 1, 7], kin[j + 1, 8]
+            c0, c1, c2 = com[leg, j, 0], com[leg, j, 1], com[leg, j, 2]
+            m = mass[leg, j]
+            I = inertia[leg, j]
+            # the child's wrench moved into this body's frame and to its origin
+            if j < 2:
+                Rc = R[j + 1]
+                fc0 = Rc[0, 0] * f0 + Rc[0, 1] * f1 + Rc[0, 2] * f2
+                fc1 = Rc[1, 0] * f0 + Rc[1, 1] * f1 + Rc[1, 2] * f2
+                fc2 = Rc[2, 0] * f0 + Rc[2, 1] * f1 + Rc[2, 2] * f2
+                e0, e1, e2 = _cross(p_PF[leg, j + 1, 0], p_PF[leg, j + 1, 1], p_PF[leg, j + 1, 2], fc0, fc1, fc2)
+                nc0 = Rc[0, 0] * n0 + Rc[0, 1] * n1 + Rc[0, 2] * n2 + e0
+                nc1 = Rc[1, 0] * n0 + Rc[1, 1] * n1 + Rc[1, 2] * n2 + e1
+                nc2 = Rc[2, 0] * n0 + Rc[2, 1] * n1 + Rc[2, 2] * n2 + e2
+            else:
+                fc0 = fc1 = fc2 = nc0 = nc1 = nc2 = 0.0
+            # Newton about the centre of mass, Euler about the origin (I is about the origin):
+            # f = m a_cm, n = I al + w x I w + m c x a_o
+            x0, x1, x2 = _cross(a0, a1, a2, c0, c1, c2)
+            y0, y1, y2 = _cross(w0, w1, w2, c0, c1, c2)
+            z0, z1, z2 = _cross(w0, w1, w2, y0, y1, y2)
+            f0, f1, f2 = m * (o0 + x0 + z0) + fc0, m * (o1 + x1 + z1) + fc1, m * (o2 + x2 + z2) + fc2
+            Iw0 = I[0, 0] * w0 + I[0, 1] * w1 + I[0, 2] * w2
+            Iw1 = I[1, 0] * w0 + I[1, 1] * w1 + I[1, 2] * w2
+            Iw2 = I[2, 0] * w0 + I[2, 1] * w1 + I[2, 2] * w2
+            g0, g1, g2 = _cross(w0, w1, w2, Iw0, Iw1, Iw2)
+            h0, h1, h2 = _cross(c0, c1, c2, o0, o1, o2)
+            n0 = I[0, 0] * a0 + I[0, 1] * a1 + I[0, 2] * a2 + g0 + m * h0 + nc0
+            n1 = I[1, 0] * a0 + I[1, 1] * a1 + I[1, 2] * a2 + g1 + m * h1 + nc1
+            n2 = I[2, 0] * a0 + I[2, 1] * a1 + I[2, 2] * a2 + g2 + m * h2 + nc2
+            tau[k] = (axis[leg, j, 0] * n0 + axis[leg, j, 1] * n1 + axis[leg, j, 2] * n2
+                      + reflected[k] * vdot[k])
+    return tau
+
+
+@numba.njit(**_JIT)
+def observe(q, v, tau, R_MB, p_MB, g_M, vdot, dynamics, R_PF, p_PF, axis, mass, com, inertia, reflected,
+            mount_angles, mount_radii, sides, l1, l2, lateral, shoulder, body_mass, body_com, singular_det):
+    """The observer's four outputs in one compiled pass (``perception.observer.observe``):
+    ``out[0..3]`` = p_BF, p_MF, v_BF, F_B (each 6x3); ``g_M`` gravity in the map frame. With
+    ``dynamics`` the legs' own inertial torques (``leg_inverse_dynamics`` on the chain
+    ``R_PF .. reflected``, at ``vdot``) are removed first, unless q or v holds a NaN (then the
+    quasi-static estimate)."""
+    out = np.empty((4, 6, 3))
+    p_BF = foot_positions(q, mount_angles, mount_radii, sides, l1, l2, lateral, shoulder)
+    J = foot_jacobians(q, mount_angles, sides, l1, l2, lateral)
+    g_B = R_MB.T @ g_M
+    rhs = tau + gravity_torques(q, g_B, mount_angles, mount_radii, sides, l1, shoulder, body_mass, body_com)
+    if dynamics and np.isfinite(q).all() and np.isfinite(v).all():
+        rhs -= leg_inverse_dynamics(q, v, vdot, R_PF, p_PF, axis, mass, com, inertia, reflected)
+    F = foot_forces(J, rhs, singular_det)
+    for i in range(6):
+        for r in range(3):
+            out[0, i, r] = p_BF[i, r]
+            out[1, i, r] = R_MB[r, 0] * p_BF[i, 0] + R_MB[r, 1] * p_BF[i, 1] + R_MB[r, 2] * p_BF[i, 2] + p_MB[r]
+            out[2, i, r] = J[i, r, 0] * v[3 * i] + J[i, r, 1] * v[3 * i + 1] + J[i, r, 2] * v[3 * i + 2]
+            out[3, i, r] = F[i, r]
+    return out
