@@ -67,6 +67,26 @@ def test_unreachable_step_requests_are_clamped_not_crashes():
     assert np.linalg.norm(default.step_B) == pytest.approx(GaitConfig().max_step)
 
 
+def test_joint_targets_in_one_call_equal_ik_jacobian_and_solve():
+    """TripodGait.joints (one compiled call) against the clamped IK, the Jacobians and the
+    clipped solve called one by one, on reachable, clamped and out-of-reach foot targets."""
+    from tercap_drake.locomotion import gait_kernels as gk
+    core = TripodGait(GaitConfig())
+    rng = np.random.default_rng(5)
+    clamped_seen = False
+    for scale in (0.01, 0.1, 0.6):
+        for _ in range(20):
+            p = core.neutral + rng.normal(0.0, scale, (6, 3))
+            dp = rng.normal(0.0, 1.0, (6, 3))
+            q_ref, clamped = d.inverse_kinematics_clamped(p)
+            v_ref = gk.joint_velocities(d.foot_jacobians_all(q_ref), dp, d.VELOCITY_LIMITS)
+            q, v = core.joints(p, dp)
+            np.testing.assert_array_equal(q, q_ref)
+            np.testing.assert_array_equal(v, v_ref)
+            clamped_seen |= bool(clamped.any())
+    assert clamped_seen
+
+
 def test_follower_steps_toward_nodes_and_passes_intermediate_ones():
     cfg = GaitConfig()
     path = Path.from_array([[0, 0, 0], [0.1, 0, 0], [1.0, 0, 0]], id=1)

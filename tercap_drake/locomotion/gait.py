@@ -164,6 +164,9 @@ class TripodGait:
         self.config = config
         self.neutral = d.nominal_foot_positions(config.stance_radius, config.body_height)
         self.q_neutral = d.inverse_kinematics(self.neutral)
+        # (read at every tick: the config's properties recompute them)
+        self.swing_points, self.half_cycle_ticks = config.swing_points, config.half_cycle_ticks
+        self.t_swing = self.swing_points * config.dt
 
     # ---------------------------------------------------------------- stepping
     def stance_position(self, p0: np.ndarray, step_B: np.ndarray, turn: float, s: float) -> np.ndarray:
@@ -251,7 +254,7 @@ class TripodGait:
         stance tripod's rise in the weight shift starts at shift phase ``lift_from``;
         ``landing_z`` as in :meth:`shift_feet`."""
         cfg = self.config
-        t_swing = cfg.swing_points * cfg.dt
+        t_swing = self.t_swing
         t_shift = cfg.double_support
         if tau < t_swing and not plan.skip_swing:
             p, dp = self.feet(plan, tau / t_swing)
@@ -278,9 +281,10 @@ class TripodGait:
     def joints(self, p_BF: np.ndarray, dp_BF_dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions (IK, clamped) and velocities (J^-1 pdot, clipped to the speed
         limits; zero if a leg is singular) for foot targets."""
-        q, _ = d.inverse_kinematics_clamped(p_BF)
-        J = d.foot_jacobians_all(q)
-        return q, _gk.joint_velocities(J, np.ascontiguousarray(dp_BF_dt, float), d.VELOCITY_LIMITS)
+        # (IK, Jacobians and the solve in one compiled call: three calls cost 2x at 240 Hz)
+        return _gk.joints(np.ascontiguousarray(p_BF, float), np.ascontiguousarray(dp_BF_dt, float),
+                          d.MOUNT_ANGLES, d.MOUNT_RADII, d.SIDES, *d.LINK_LENGTHS, d.FOOT_LATERAL, d.SHOULDER_HEIGHT,
+                          d.POSITION_LIMITS_LOWER, d.POSITION_LIMITS_UPPER, d.VELOCITY_LIMITS)
 
 
 # -------------------------------------------------------------------- path following
@@ -556,7 +560,8 @@ class TripodGaitController(LeafSystem):
             gs.follower = Follower(path, 0, False)
             gs.last_path_id = path.id
         standing = False
-        if gs.tick - gs.hold_ticks >= cfg.half_cycle_ticks:
+        core = self.core
+        if gs.tick - gs.hold_ticks >= core.half_cycle_ticks:
             if context.get_time() + 1e-9 < cfg.start_delay:
                 standing = True
             else:
@@ -571,7 +576,7 @@ class TripodGaitController(LeafSystem):
         else:
             tick = gs.tick - gs.hold_ticks  # the half cycle's own clock stops while it waits
             tau = tick * cfg.dt
-            t_swing = cfg.swing_points * cfg.dt
+            t_swing = core.t_swing
             gated = plan.handover and self._contact.HasValue(context) and cfg.double_support > 0
             if gated and tau >= 0.5 * t_swing:
                 if gs.handover is None:
@@ -588,13 +593,11 @@ class TripodGaitController(LeafSystem):
                     p, dp = self.core.targets(plan, tau, ho.lift_from, ho.landing_z)
             else:
                 p, dp = self.core.targets(plan, tau)
-            q, v = self.core.joints(p, dp)
-            xd[:36] = np.concatenate([q, v])
-            phase = np.zeros(6)
-            if tick < cfg.swing_points and not plan.skip_swing:
-                phase[list(d.TRIPODS[plan.swing_tripod])] = 1.0
-            xd[36:42] = phase
-            xd[42:44] = [tick / cfg.half_cycle_ticks, plan.swing_tripod]
+            xd[:18], xd[18:36] = self.core.joints(p, dp)
+            xd[36:42] = 0.0
+            if tick < core.swing_points and not plan.skip_swing:
+                xd[36:42][list(d.TRIPODS[plan.swing_tripod])] = 1.0
+            xd[42], xd[43] = tick / core.half_cycle_ticks, plan.swing_tripod
             gs.tick += 1
         xd[47] = context.get_time()
         f = gs.follower

@@ -12,6 +12,8 @@ import math
 import numba
 import numpy as np
 
+from tercap_drake.robot import daisy_kernels as _dk
+
 _JIT = dict(cache=True, nogil=True)
 
 
@@ -70,3 +72,12 @@ def joint_velocities(J, dp, limits):
             lim = limits[3 * i + k]
             v[3 * i + k] = min(max(x, -lim), lim)
     return v
+
+
+@numba.njit(**_JIT)
+def joints(p_BF, dp, mount_angles, mount_radii, sides, l1, l2, lateral, shoulder, lo, hi, limits):
+    """Joint targets for foot targets in one call: clamped IK (q, 18), then v solving J(q) v = dp,
+    clipped (``joint_velocities``); the gait's :meth:`TripodGait.joints`."""
+    q, _ = _dk.inverse_kinematics_clamped(p_BF, mount_angles, mount_radii, sides, l1, l2, lateral, shoulder, lo, hi)
+    J = _dk.foot_jacobians(q, mount_angles, sides, l1, l2, lateral)
+    return q, joint_velocities(J, dp, limits)

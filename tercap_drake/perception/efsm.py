@@ -111,9 +111,10 @@ class EfsmStep(NamedTuple):
 
 def efsm_step(phase, contact, opposite=_OPPOSITE) -> EfsmStep:
     """One tick for all six legs (table in the module docstring)."""
-    c = [bool(x > 0.5) for x in contact]
+    # (Python lists: indexing numpy arrays element by element costs more than the logic)
+    c = [x > 0.5 for x in np.asarray(contact, float).tolist()]  # NaN (unknown): no contact
     all_down = all(c)
-    new = [int(p) for p in phase]
+    new = [int(p) for p in np.asarray(phase).tolist()]
     landed, ended, missed = [], [], []
     for i, p in enumerate(new):
         opp_up = not any(c[j] for j in opposite[i])
@@ -255,22 +256,28 @@ def efsm_tick(phase, recorder: FootfallRecorder, t: float, contact, p_MF, F_B,
         bad = nonfinite_legs(p_MF, F_B)
     for i in bad:
         recorder.spoil(i, t, int(phase[i]))
-    new, landed, ended, missed = efsm_step(phase, contact, opposite)
+    step = efsm_step(phase, contact, opposite)
+    new, landed, ended, missed = step.phase.tolist(), step.landed, step.ended, step.missed
     finished = [m for m in (recorder.finish(i, "TKO" if new[i] == TKO else "lift_off") for i in ended)
                 if m is not None]
+    c = np.asarray(contact, float).tolist()
     for i in range(NUM_LEGS):
         if i in missed:
             recorder.mark_unseen_touchdown(i)
-        elif new[i] == SWG and contact[i] <= 0.5 and i not in bad:  # seen in the air (NaN: unknown): the next landing is real
+        elif new[i] == SWG and c[i] <= 0.5 and i not in bad:  # seen in the air (NaN: unknown): the next landing is real
             recorder.mark_unseen_touchdown(i, False)
     for i in landed:
         recorder.start(i, p_MF[3 * i:3 * i + 3])
         if i in bad:
             recorder.spoil(i, t, LND)
+    t = float(t)
+    z, fz = None, None
     for i in range(NUM_LEGS):
         if new[i] == LND or new[i] == WAS:
-            recorder.append(i, float(t), float(p_MF[3 * i + 2]), float(F_B[3 * i + 2]), int(new[i]))
-    return new, finished
+            if z is None:
+                z, fz = np.asarray(p_MF, float)[2::3].tolist(), np.asarray(F_B, float)[2::3].tolist()
+            recorder.append(i, t, z[i], fz[i], new[i])
+    return step.phase, finished
 
 
 def nonfinite_legs(p_MF, F_B) -> tuple:
