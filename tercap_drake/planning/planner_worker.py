@@ -74,6 +74,12 @@ def _init_worker(spec: CoreSpec) -> None:
     from threadpoolctl import threadpool_limits
     threadpool_limits(1)
     _CORE = spec.make()
+    # What a CMA-ES replan imports on first use, imported now, while the owner builds its diagram:
+    # pycma pulls in matplotlib (0.45 s warm, 1.4 s cold), which the first replan paid, and a
+    # simulation waited for it at the first hand-over (1.3 s of a 30 s benchmark).
+    from tercap_drake.planning.planner import VALUE_WEIGHTED, canonical_planner
+    if spec.factory is None and canonical_planner(spec.kind) in ("cmaes", VALUE_WEIGHTED):
+        import cma  # noqa: F401
 
 
 def _ready() -> bool:
