@@ -69,7 +69,8 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
     info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(rows),
             "accepted": int(sum(r["accepted"] for r in rows)),
             "replan_s": [round(x, 3) for x in run.pipe.planner.replan_times(pctx)],
-            "planner_wait_s": float(sum(run.pipe.planner.wait_times(pctx)))}
+            "planner_wait_s": float(sum(run.pipe.planner.wait_times(pctx))),
+            "planner_waits_s": [round(x, 3) for x in run.pipe.planner.wait_times(pctx)]}
     run.close()
     return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 
@@ -139,9 +140,13 @@ def main(argv=None) -> int:
         "speedup_vs_reference": med["closed_loop"] / med["reference_plant"],
         "plant_speedup_vs_reference": med["plant_only"] / med["reference_plant"],
         "python_share": statistics.median(shares),
-        # of that share, the hand-overs that waited for a replan still running in the worker
-        # (none on a quiet machine: a replan, ~0.5 s, is shorter than the 1 s simulated latency)
+        # of that share, the hand-overs that waited for a replan still running in the worker (on
+        # a quiet machine the first one only: the worker process is still starting, ~1.3 s; later
+        # replans, ~0.5 s, fit in the 1 s simulated latency)
         "planner_wait_share": statistics.median(w / c for w, c in zip(waits, walls["closed_loop"])),
+        # the closed loop's RTF with those waits taken out of its wall time
+        "closed_loop_rtf_without_planner_wait": statistics.median(
+            args.seconds / (c - w) for w, c in zip(waits, walls["closed_loop"])),
         "scenario": args.scenario,
         "sim_seconds": args.seconds,
         "walking_seconds": args.seconds - cfg.gait.start_delay,

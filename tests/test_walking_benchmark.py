@@ -17,3 +17,20 @@ def test_walking_benchmark_prints_the_issue_keys(capsys, load_benchmark):
     assert 0 < out["python_share"] < 1 and out["replay_recording"] is False
     assert out["shank_sides"] == 5  # --set reaches the closed loop and the plant alone
     assert out["closed_loop"]["footfalls"] > 0
+    waits = out["closed_loop"]["planner_waits_s"]
+    assert sum(waits) == pytest.approx(out["closed_loop"]["planner_wait_s"], abs=1e-2)
+    assert out["closed_loop_rtf_without_planner_wait"] >= out["closed_loop_rtf"]
+
+
+def test_walking_benchmark_refuses_a_closed_loop_that_ended_early(load_benchmark, monkeypatch):
+    """A run that stopped before its duration (a dead planner worker, a fall) is an error, not
+    a realtime factor: walking.py once reported RTF 16 for a robot that never walked."""
+    from tercap_drake.runs import run as runs
+    walking = load_benchmark("walking")
+
+    def advance(self, *a, **k):
+        return {"wall_time_s": 0.1, "sim_time_s": 0.5, "fell": False, "interrupted": False,
+                "error": "the simulation failed at t = 0.500 s: worker died", "signal": None}
+    monkeypatch.setattr(runs.Run, "advance", advance)
+    with pytest.raises(RuntimeError, match="stopped at t = 0.50 s of 3 s: the simulation failed"):
+        walking.closed_loop("flat_floor", 3.0, replay=False)
