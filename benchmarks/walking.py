@@ -5,8 +5,10 @@ previous contact defaults, all measured in the same run.
    contact estimation, EFSM, stiffness extractor, GP mapper, CMA-ES planner replanning, tripod
    gait, trajectory and footfall recording, Meshcat replay recording) for ``--seconds`` of
    simulated time on ``--scenario``. The commands the gait sent are logged.
-2. ``plant_only``: the same commands replayed open loop (zero-order hold at the gait's rate) into
-   the plant with the current defaults: what the physics alone costs.
+2. ``plant_only``: the same commands replayed open loop into the plant with the current
+   defaults: what the physics alone costs. The commands are logged at the plant's steps (what
+   each step read, the gait's first-order hold included) and held between them, so the replay
+   feeds every step exactly the command it had.
 3. ``reference_plant``: the same commands into the plant with the previous defaults (time step
    4 ms, the foot and shank as Drake's tessellated sphere and cylinder at a 5 mm hint).
 
@@ -48,7 +50,9 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
     log = []
 
     def add_command_log(pipe):  # the gait's commands, for the open-loop replays
-        sink = pipe.builder.AddSystem(VectorLogSink(36, cfg.gait.dt))
+        # At the plant's steps: the value each step read (and, being cached then, free to log;
+        # at the gait's 240 Hz the log cost the loop an extra command evaluation per tick).
+        sink = pipe.builder.AddSystem(VectorLogSink(36, cfg.sim.time_step))
         pipe.builder.Connect(pipe.gait.GetOutputPort("desired_state"), sink.get_input_port())
         log.append(sink)
 
@@ -75,7 +79,9 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
     return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 
 
-def plant_only(scenario_name: str, seconds: float, times, values, sim_config) -> tuple[float, float]:
+def replay_plant(scenario_name: str, times, values, sim_config):
+    """The plant alone on ``scenario_name``, fed the logged commands (held between the samples);
+    returns (pipeline, initialised simulator)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
@@ -84,15 +90,19 @@ def plant_only(scenario_name: str, seconds: float, times, values, sim_config) ->
     from tercap_drake.diagrams.simulation import AddSimulatedDaisy
     from tercap_drake.robot import scenario as scn
 
-    sc = scn.load_scenario(scenario_name)
     pipe = Pipeline(DiagramBuilder())
-    AddSimulatedDaisy(pipe, sc, sim_config)
+    AddSimulatedDaisy(pipe, scn.load_scenario(scenario_name), sim_config)
     dt = times[1] - times[0]
     traj = PiecewisePolynomial.ZeroOrderHold(np.append(times, times[-1] + dt), np.hstack([values, values[:, -1:]]))
     src = pipe.builder.AddSystem(TrajectorySource(traj))
     ConnectDesiredState(pipe, src.get_output_port())
     _, simulator = pipe.Build()
     simulator.Initialize()
+    return pipe, simulator
+
+
+def plant_only(scenario_name: str, seconds: float, times, values, sim_config) -> tuple[float, float]:
+    _, simulator = replay_plant(scenario_name, times, values, sim_config)
     w0 = time.perf_counter()
     simulator.AdvanceTo(seconds)
     wall = time.perf_counter() - w0

@@ -34,3 +34,30 @@ def test_walking_benchmark_refuses_a_closed_loop_that_ended_early(load_benchmark
     monkeypatch.setattr(runs.Run, "advance", advance)
     with pytest.raises(RuntimeError, match="stopped at t = 0.50 s of 3 s: the simulation failed"):
         walking.closed_loop("flat_floor", 3.0, replay=False)
+
+
+@pytest.mark.slow
+def test_plant_only_replays_the_closed_loop_exactly(load_benchmark, monkeypatch):
+    """The commands are logged at the plant's steps, so the open-loop replay feeds every step
+    the command it had in the closed loop: the chassis ends where it ended, to the last bit
+    (plant_only measures the same physics, not a similar walk)."""
+    import numpy as np
+
+    from tercap_drake.runs import run as runs
+    walking = load_benchmark("walking")
+    end = {}
+    close = runs.Run.close
+
+    def keep_pose(self):
+        end["X"] = self.eval(self.pipe.robot, "X_WB").GetAsMatrix4()
+        end["t"] = self.simulator.get_context().get_time()
+        return close(self)
+    monkeypatch.setattr(runs.Run, "close", keep_pose)
+    _, _, times, values, cfg, info = walking.closed_loop("majority_mattress", 3.0, replay=False)
+    pipe, simulator = walking.replay_plant("majority_mattress", times, values, cfg.sim)
+    dt = times[1] - times[0]
+    simulator.AdvanceTo(end["t"])
+    X = pipe.robot.GetOutputPort("X_WB").Eval(pipe.robot.GetMyContextFromRoot(simulator.get_context()))
+    assert dt == pytest.approx(cfg.sim.time_step)
+    assert np.abs(X.GetAsMatrix4() - end["X"]).max() == 0.0
+    assert info["footfalls"] > 0  # (the robot stepped: 3 s include the start delay and a swing)
