@@ -128,8 +128,9 @@ def estimator_update(config: ContactConfig, signal, previous, misses) -> tuple[n
     sensor readings), the previous B (NaN: unknown, read as no contact) and the miss counts.
     ``estimate_contact``, ``release_after`` and ``unknown_legs`` in one compiled pass (B is NaN
     where the signal is not finite); the three numpy steps cost ~0.06 ms a tick in the loop."""
-    return _estimator_update(np.ascontiguousarray(signal, float), config.mode == "grf",
-                             np.ascontiguousarray(previous, float), np.ascontiguousarray(misses, float),
+    # (writable copies: a read-only array would make numba compile the kernel again, in the loop)
+    return _estimator_update(np.array(signal, float), config.mode == "grf",
+                             np.array(previous, float), np.array(misses, float),
                              float(config.f_c), bool(config.hysteresis), float(config.f_on), float(config.f_off),
                              np.asarray(config.r_c, float), int(config.release_samples))
 
@@ -152,6 +153,16 @@ def _estimator_update(signal, grf, previous, misses, f_c, hysteresis, f_on, f_of
         missed[i] = m if (c and not raw) else 0.0
         out[i] = (1.0 if c else 0.0) if math.isfinite(x) else math.nan
     return out, missed
+
+
+def warm_up_kernels() -> float:
+    """Load the estimator's compiled tick before a real-time clock starts (seconds taken)."""
+    import time
+    t0 = time.perf_counter()
+    for config in (ContactConfig(), ContactConfig(mode="sensor")):
+        estimator_update(config, np.zeros(3 * NUM_LEGS if config.mode == "grf" else NUM_LEGS),
+                         np.zeros(NUM_LEGS), np.zeros(NUM_LEGS))
+    return time.perf_counter() - t0
 
 
 def contact_forces(contact_results: ContactResults, points: bool = False):

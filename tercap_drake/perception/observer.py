@@ -188,8 +188,10 @@ class EndEffectorStateObserver(LeafSystem):
                     self._cache.Eval(ctx)[k].ravel()), prerequisites_of_calc=cache_ticket)
 
     def _Remember(self, context, state):
-        state.get_mutable_discrete_state().set_value(
-            remember_velocity(context.get_discrete_state_vector().get_value(), self._v.Eval(context), context.get_time()))
+        # (writable copies: a read-only array would make numba compile the kernel again, in the loop)
+        state.get_mutable_discrete_state().set_value(remember_velocity(
+            np.array(context.get_discrete_state_vector().get_value()), np.array(self._v.Eval(context), float),
+            context.get_time()))
 
     def _CalcObservation(self, context, value):
         # One compiled pass with observe's numbers (tests/test_observer.py): the numpy form and
@@ -203,3 +205,16 @@ class EndEffectorStateObserver(LeafSystem):
         value.set_value(d.observe_all(self._q.Eval(context), self._v.Eval(context), self._tau.Eval(context),
                                       X_MB.rotation().matrix(), X_MB.translation(), GRAVITY_M, SINGULAR_DET,
                                       vdot, chain))
+
+
+def warm_up_kernels() -> float:
+    """Load the observer's compiled passes (the kinematics and statics with the legs' inverse
+    dynamics, the velocity memory) before a real-time clock starts; returns the seconds it took
+    (the first call of each reads it from numba's cache, ~0.1-0.3 s: longer than a command's
+    lifetime inside a 250 Hz loop)."""
+    import time
+    t0 = time.perf_counter()
+    q, z = d.nominal_joint_positions(), np.zeros(d.NUM_JOINTS)
+    d.observe_all(q, z, z, np.eye(3), np.zeros(3), GRAVITY_M, SINGULAR_DET, z, LegDynamics().params)
+    remember_velocity(np.zeros(2 * d.NUM_JOINTS + 2), z, 0.0)
+    return time.perf_counter() - t0

@@ -352,6 +352,11 @@ def _q18(q) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(q, float).reshape(NUM_JOINTS))
 
 
+def _w18(q) -> np.ndarray:
+    """A writable float copy of 18 joint values (see observe_all)."""
+    return np.array(q, float).reshape(NUM_JOINTS)
+
+
 def foot_jacobians_all(q: np.ndarray) -> np.ndarray:
     """Per-leg 3x3 foot Jacobians (6x3x3); equals ``foot_jacobians``."""
     return _k.foot_jacobians(_q18(q), MOUNT_ANGLES, SIDES, *LINK_LENGTHS, FOOT_LATERAL)
@@ -411,9 +416,12 @@ def observe_all(q, v, tau, R_MB, p_MB, g_M, singular_det: float, vdot=None, chai
     leg ``chain`` (``perception.observer.LegDynamics.params``) and ``vdot``, the legs' own
     inertial torques are removed from the forces first."""
     dynamics = chain is not None
-    return _k.observe(_q18(q), _q18(v), _q18(tau), np.ascontiguousarray(R_MB, float),
-                      np.ascontiguousarray(p_MB, float), np.ascontiguousarray(g_M, float),
-                      _q18(vdot) if dynamics else _q18(v), dynamics, *(chain if dynamics else _NO_CHAIN),
+    # Fresh (writable) copies: numba compiles a kernel again for a read-only array (a
+    # RigidTransform's translation, a slice of Drake's state), and that first call would hold a
+    # real-time loop for seconds. Copying six small arrays costs ~2 us.
+    return _k.observe(_w18(q), _w18(v), _w18(tau), np.array(R_MB, float, order="C"), np.array(p_MB, float),
+                      np.array(g_M, float), _w18(vdot) if dynamics else _w18(v), dynamics,
+                      *(chain if dynamics else _NO_CHAIN),
                       MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL, SHOULDER_HEIGHT,
                       _BODY_MASS, _BODY_COM, float(singular_det))
 

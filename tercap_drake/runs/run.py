@@ -182,8 +182,10 @@ class Run:
         if spec.planner:  # its worker process imports (~2 s) while the rest is built
             from tercap_drake.planning.planner_system import start_replanner
             self._replanner = start_replanner(spec.scenario, cfg.planner, cfg.gait, cfg.mapping)
-        from tercap_drake.locomotion.gait import warm_up_kernels
-        warm_up_kernels()  # ~0.3 s once: never inside a real-time loop's first command period
+        from tercap_drake.locomotion import gait
+        from tercap_drake.perception import contact, observer
+        for warm_up in (gait.warm_up_kernels, observer.warm_up_kernels, contact.warm_up_kernels):
+            warm_up()  # ~0.3 s once: never inside a real-time loop's first command period
         try:
             self._build(spec, meshcat)
         except BaseException as e:
