@@ -58,8 +58,8 @@ def AddSimulatedDaisy(pipe: Pipeline, scenario, sim_config, *, publish_period: f
             pipe.builder, pipe.robot.GetOutputPort("query_object"), pipe.meshcat,
             MeshcatVisualizerParams(publish_period=publish_period, role=Role.kIllustration))
         from tercap_drake.runs.meshcat_markers import FootForceArrows
-        # The arrows at the replay's frame rate at most: a replay keeps one frame in 1/16 s, and
-        # each draw costs ~0.5 ms of Python (1.2 % of the main job's wall time at 32 Hz).
+        # The arrows at the replay's frame rate at most, live too: a replay keeps one frame in
+        # 1/16 s, and each draw costs ~0.5 ms of Python (1.2 % of the main job's wall time at 32 Hz).
         pipe.contact_visualizer = pipe.builder.AddNamedSystem("contact_force_arrows", FootForceArrows(
             pipe.meshcat, handles.leg_of_geometry, period=max(publish_period, 1.0 / REPLAY_FPS),
             n_per_m=CONTACT_N_PER_M))

@@ -241,3 +241,10 @@ def test_compiled_estimator_update_equals_the_readable_steps(config):
         np.testing.assert_array_equal(m_prev, m_ref)
         seen.update(np.nan_to_num(c_ref, nan=-1).tolist())
     assert seen == {-1.0, 0.0, 1.0}  # contact, none and unknown all happened
+
+
+def test_compiled_estimator_update_refuses_a_signal_of_the_wrong_size():
+    """The kernel checks no bounds: the wrapper names the sizes instead of reading past an array."""
+    from tercap_drake.perception.contact import estimator_update
+    with pytest.raises(ValueError, match="signal must hold 18 values"):
+        estimator_update(ContactConfig(), np.ones(6), np.zeros(6), np.zeros(6))

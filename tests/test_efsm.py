@@ -293,3 +293,13 @@ def test_non_finite_feedback_spoils_the_open_sequence_and_the_resumed_stance():
     phase, out = efsm_tick(phase, rec, 0.04, down, p, F)
     assert [m.leg for m in out] == [0, 3, 4] and all(not m.touchdown_observed for m in out)
     assert all(LND not in m.phase for m in out)
+
+
+def test_efsm_memory_is_shared_by_state_copies_and_cannot_be_changed_in_place():
+    """Drake's copies of the EFSM's state share its memory (no copy per update), so the memory
+    refuses changes: an update stores a new one."""
+    from tercap_drake.perception.efsm import _Memory
+    m = _Memory(FootfallRecorder())
+    assert copy.deepcopy(m) is m
+    with pytest.raises(AttributeError, match="store a new one"):
+        m.outbox = ()

@@ -70,7 +70,7 @@ def test_unreachable_step_requests_are_clamped_not_crashes():
 def test_joint_targets_in_one_call_equal_ik_jacobian_and_solve():
     """TripodGait.joints (one compiled call) against the clamped IK, the Jacobians and the
     clipped solve called one by one, on reachable, clamped and out-of-reach foot targets."""
-    from tercap_drake.locomotion import gait_kernels as gk
+    from tercap_drake.robot import daisy_kernels as dk
     core = TripodGait(GaitConfig())
     rng = np.random.default_rng(5)
     clamped_seen = False
@@ -79,8 +79,9 @@ def test_joint_targets_in_one_call_equal_ik_jacobian_and_solve():
             p = core.neutral + rng.normal(0.0, scale, (6, 3))
             dp = rng.normal(0.0, 1.0, (6, 3))
             q_ref, clamped = d.inverse_kinematics_clamped(p)
-            v_ref = gk.joint_velocities(d.foot_jacobians_all(q_ref), dp, d.VELOCITY_LIMITS)
+            v_ref = dk.joint_velocities(d.foot_jacobians_all(q_ref), dp, d.VELOCITY_LIMITS)
             q, v = core.joints(p, dp)
+            np.testing.assert_array_equal(core.joints(p.ravel(), dp.ravel())[0], q)  # 18-vectors too
             np.testing.assert_array_equal(q, q_ref)
             np.testing.assert_array_equal(v, v_ref)
             clamped_seen |= bool(clamped.any())

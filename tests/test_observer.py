@@ -216,30 +216,41 @@ def test_walking_leg_in_the_air_reads_near_zero_against_contact_results():
     assert np.median(np.abs(dyn[stance] - truth[stance])) <= np.median(np.abs(static[stance] - truth[stance])) + 0.2
 
 
-def test_run_warms_up_every_compiled_tick_before_its_clock_starts(monkeypatch):
+_WARM_UP_PROBE = """
+import json
+from tercap_drake.locomotion import gait_kernels, paths
+from tercap_drake.perception import contact, observer
+from tercap_drake.robot import daisy_kernels, scenario as scn
+from tercap_drake.run_config import RunConfig
+from tercap_drake.runs import run as runs
+from tercap_drake.runs.walking import run_walk
+kernels = {"observe": daisy_kernels.observe,  # (the inverse dynamics is compiled into it)
+           "remember_velocity": observer.remember_velocity, "estimator_update": contact._estimator_update,
+           "joint_targets": daisy_kernels.joint_targets, "gait_feet": gait_kernels.feet}
+seen = {}
+advance = runs.Run.advance
+def spy(self, *a, **k):  # the signatures at the moment the clock would start
+    seen.update({name: sorted(map(str, k.signatures)) for name, k in kernels.items()})
+    return advance(self, *a, **k)
+runs.Run.advance = spy
+assert not any(k.signatures for k in kernels.values())  # (a fresh process: nothing called yet)
+sc = scn.load_scenario("flat_floor")
+run_walk(sc, RunConfig().validate(), paths.make_path("straight", sc, length=0.3), duration=2.0)
+print(json.dumps({"before": seen, "after": {n: sorted(map(str, k.signatures)) for n, k in kernels.items()}}))
+"""
+
+
+def test_run_warms_up_every_compiled_tick_before_its_clock_starts():
     """Runs load the per-tick kernels before the simulator starts, with the argument types the
     loop passes them: a kernel compiled inside the loop (a new signature: a read-only or int
-    array) would hold the real robot's 250 Hz loop for up to seconds. Every kernel the pipeline
-    ticks through has been called, and walking afterwards adds no signature."""
-    from tercap_drake.locomotion import gait_kernels
-    from tercap_drake.perception import contact, observer
-    from tercap_drake.robot import daisy_kernels
-    from tercap_drake.runs import run as runs
-    from tercap_drake.runs.walking import run_walk
-    from tercap_drake.locomotion import paths
-
-    kernels = {"observe": daisy_kernels.observe,  # (the inverse dynamics is compiled into it)
-               "remember_velocity": observer.remember_velocity, "estimator_update": contact._estimator_update,
-               "gait_joints": gait_kernels.joints, "gait_feet": gait_kernels.feet}
-    seen = {}
-    advance = runs.Run.advance
-
-    def spy(self, *a, **k):  # the signatures at the moment the clock would start
-        seen.update({name: set(k.signatures) for name, k in kernels.items()})
-        return advance(self, *a, **k)
-    monkeypatch.setattr(runs.Run, "advance", spy)
-    sc = scn.load_scenario("flat_floor")
-    run_walk(sc, RunConfig().validate(), paths.make_path("straight", sc, length=0.3), duration=2.0)
-    for name, k in kernels.items():
-        assert seen[name], f"{name} was not warmed up before the run's clock started"
-        assert set(k.signatures) == seen[name], f"{name} compiled a new signature inside the loop"
+    array) would hold the real robot's 250 Hz loop for up to seconds. In a fresh process (other
+    tests would have compiled them already): every kernel the pipeline ticks through has its
+    signature before the clock starts, and walking adds none."""
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", _WARM_UP_PROBE], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    seen = json.loads(out.stdout.strip().splitlines()[-1])
+    for name, before in seen["before"].items():
+        assert before, f"{name} was not warmed up before the run's clock started"
+        assert seen["after"][name] == before, f"{name} compiled a new signature inside the loop"

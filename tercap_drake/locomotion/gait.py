@@ -282,9 +282,7 @@ class TripodGait:
         """Joint positions (IK, clamped) and velocities (J^-1 pdot, clipped to the speed
         limits; zero if a leg is singular) for foot targets."""
         # (IK, Jacobians and the solve in one compiled call: three calls cost 2x at 240 Hz)
-        return _gk.joints(np.array(p_BF, float, order="C"), np.array(dp_BF_dt, float, order="C"),
-                          d.MOUNT_ANGLES, d.MOUNT_RADII, d.SIDES, *d.LINK_LENGTHS, d.FOOT_LATERAL, d.SHOULDER_HEIGHT,
-                          d.POSITION_LIMITS_LOWER, d.POSITION_LIMITS_UPPER, d.VELOCITY_LIMITS)
+        return d.joint_targets_all(p_BF, dp_BF_dt)
 
 
 # -------------------------------------------------------------------- path following

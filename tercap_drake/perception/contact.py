@@ -129,8 +129,12 @@ def estimator_update(config: ContactConfig, signal, previous, misses) -> tuple[n
     ``estimate_contact``, ``release_after`` and ``unknown_legs`` in one compiled pass (B is NaN
     where the signal is not finite); the three numpy steps cost ~0.06 ms a tick in the loop."""
     # (writable copies: a read-only array would make numba compile the kernel again, in the loop)
-    return _estimator_update(np.array(signal, float), config.mode == "grf",
-                             np.array(previous, float), np.array(misses, float),
+    signal, previous, misses = np.array(signal, float), np.array(previous, float), np.array(misses, float)
+    n = 3 * NUM_LEGS if config.mode == "grf" else NUM_LEGS
+    if signal.shape != (n,) or previous.shape != (NUM_LEGS,) or misses.shape != (NUM_LEGS,):
+        raise ValueError(f"estimator_update: signal must hold {n} values ({config.mode}), previous and misses "
+                         f"{NUM_LEGS}; got {signal.shape}, {previous.shape}, {misses.shape}")
+    return _estimator_update(signal, config.mode == "grf", previous, misses,
                              float(config.f_c), bool(config.hysteresis), float(config.f_on), float(config.f_off),
                              np.asarray(config.r_c, float), int(config.release_samples))
 

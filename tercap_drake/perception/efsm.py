@@ -54,9 +54,10 @@ pattern every leg therefore sees, within one gait cycle, a single-support period
 tripod (other tripod all up) in which any state reaches WAS in at most three ticks, after which
 it follows Table 4 exactly.
 
-Abstract state: Drake deep-copies abstract state on every update, so the recordings are chains of
-immutable nodes (appending is O(1) and copying the holder copies six references); finished
-messages are frozen. The leg phases live in discrete state and drive the ``phase`` output.
+Abstract state: the system's memory (:class:`_Memory`) is never changed once made, so Drake's
+copies of it, two per update, share it; an update copies the recorder once and stores a new
+memory. The recordings are chains of immutable nodes (appending is O(1) and copying the recorder
+copies six references); finished messages are frozen. The leg phases live in discrete state and drive the ``phase`` output.
 """
 
 import dataclasses
@@ -292,11 +293,16 @@ class _Memory:
     """The EFSM's abstract state: the recorder, the outbox (an immutable tuple) and the number
     of ticks with non-finite feedback. Never changed once made (an update stores a new one,
     with its own copy of the recorder), so Drake's copies of the state, two per update, can
-    share it: copying the recorder there cost ~15 us a tick."""
+    share it: copying the recorder there cost ~15 us a tick. Its recorder is mutable: whoever
+    changes it works on a copy (``recorder.__deepcopy__(None)``), as the update does."""
     __slots__ = ("recorder", "outbox", "nonfinite")
 
     def __init__(self, recorder, outbox=(), nonfinite=0):
-        self.recorder, self.outbox, self.nonfinite = recorder, outbox, nonfinite
+        for name, value in zip(self.__slots__, (recorder, outbox, nonfinite)):
+            object.__setattr__(self, name, value)
+
+    def __setattr__(self, name, value):
+        raise AttributeError("the EFSM's memory is shared by Drake's state copies: store a new one")
 
     def __deepcopy__(self, memo):
         return self

@@ -73,8 +73,9 @@ class LegDynamics:
         self.params = _chain_parameters(plant)
 
     def torques(self, q, v, vdot) -> np.ndarray:
-        return leg_inverse_dynamics(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-                                    np.ascontiguousarray(vdot, float), *self.params)
+        # (writable copies, checked for size: numba compiles again for a read-only array and
+        # checks no bounds)
+        return leg_inverse_dynamics(d._w18(q), d._w18(v), d._w18(vdot), *self.params)
 
 
 def _chain_parameters(plant):
@@ -88,6 +89,12 @@ def _chain_parameters(plant):
     for k, name in enumerate(names):
         leg, j = divmod(k, d.JOINTS_PER_LEG)
         joint = plant.GetJointByName(name)
+        # (the pass assumes each leg is a serial chain of revolute joints on the chassis)
+        parent = joint.frame_on_parent().body()
+        expected = "chassis" if j == 0 else plant.GetJointByName(names[k - 1]).frame_on_child().body().name()
+        if joint.type_name() != "revolute" or parent.name() != expected:
+            raise ValueError(f"LegDynamics: joint {name} ({joint.type_name()}) hangs from {parent.name()}, "
+                             f"not from {expected}: the model is not six serial revolute legs")
         X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()  # in the parent body's frame
         if j > 0:  # re-expressed in the parent joint's child frame M (the RNEA's body frame)
             X_PF = plant.GetJointByName(names[k - 1]).frame_on_child().GetFixedPoseInBodyFrame().inverse() @ X_PF
@@ -215,6 +222,6 @@ def warm_up_kernels() -> float:
     import time
     t0 = time.perf_counter()
     q, z = d.nominal_joint_positions(), np.zeros(d.NUM_JOINTS)
-    d.observe_all(q, z, z, np.eye(3), np.zeros(3), GRAVITY_M, SINGULAR_DET, z, LegDynamics().params)
+    d.observe_all(q, z, z, np.eye(3), np.zeros(3), GRAVITY_M, SINGULAR_DET, z, d._NO_CHAIN)
     remember_velocity(np.zeros(2 * d.NUM_JOINTS + 2), z, 0.0)
     return time.perf_counter() - t0

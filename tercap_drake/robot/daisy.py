@@ -353,8 +353,12 @@ def _q18(q) -> np.ndarray:
 
 
 def _w18(q) -> np.ndarray:
-    """A writable float copy of 18 joint values (see observe_all)."""
-    return np.array(q, float).reshape(NUM_JOINTS)
+    """A writable float copy of 18 joint values (see observe_all); a ValueError for another size
+    (the kernels do not check bounds)."""
+    a = np.array(q, float)
+    if a.size != NUM_JOINTS:
+        raise ValueError(f"expected {NUM_JOINTS} joint values, got an array of shape {a.shape}")
+    return a.reshape(NUM_JOINTS)
 
 
 def foot_jacobians_all(q: np.ndarray) -> np.ndarray:
@@ -371,6 +375,16 @@ def inverse_kinematics_clamped(p_BF: np.ndarray) -> tuple[np.ndarray, np.ndarray
     p = np.ascontiguousarray(np.asarray(p_BF, float).reshape(NUM_LEGS, 3))
     return _k.inverse_kinematics_clamped(p, MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL,
                                          SHOULDER_HEIGHT, POSITION_LIMITS_LOWER, POSITION_LIMITS_UPPER)
+
+
+def joint_targets_all(p_BF: np.ndarray, dp_BF: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint targets for foot targets (6x3 positions in B and their rates) in one compiled call:
+    the clamped IK's q (18) and v solving J(q) v = dp per leg, clipped to the speed limits
+    (zero if a leg is singular)."""
+    p = np.array(p_BF, float).reshape(NUM_LEGS, 3)
+    dp = np.array(dp_BF, float).reshape(NUM_LEGS, 3)
+    return _k.joint_targets(p, dp, MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL, SHOULDER_HEIGHT,
+                            POSITION_LIMITS_LOWER, POSITION_LIMITS_UPPER, VELOCITY_LIMITS)
 
 
 def foot_positions_all(q: np.ndarray) -> np.ndarray:
@@ -419,8 +433,10 @@ def observe_all(q, v, tau, R_MB, p_MB, g_M, singular_det: float, vdot=None, chai
     # Fresh (writable) copies: numba compiles a kernel again for a read-only array (a
     # RigidTransform's translation, a slice of Drake's state), and that first call would hold a
     # real-time loop for seconds. Copying six small arrays costs ~2 us.
-    return _k.observe(_w18(q), _w18(v), _w18(tau), np.array(R_MB, float, order="C"), np.array(p_MB, float),
-                      np.array(g_M, float), _w18(vdot) if dynamics else _w18(v), dynamics,
+    R, p, g = np.array(R_MB, float, order="C"), np.array(p_MB, float), np.array(g_M, float)
+    if R.shape != (3, 3) or p.shape != (3,) or g.shape != (3,):
+        raise ValueError(f"observe_all: R_MB must be 3x3, p_MB and g_M 3-vectors; got {R.shape}, {p.shape}, {g.shape}")
+    return _k.observe(_w18(q), _w18(v), _w18(tau), R, p, g, _w18(vdot) if dynamics else _w18(v), dynamics,
                       *(chain if dynamics else _NO_CHAIN),
                       MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL, SHOULDER_HEIGHT,
                       _BODY_MASS, _BODY_COM, float(singular_det))

@@ -289,3 +289,36 @@ def observe(q, v, tau, R_MB, p_MB, g_M, vdot, dynamics, R_PF, p_PF, axis, mass, 
             out[2, i, r] = J[i, r, 0] * v[3 * i] + J[i, r, 1] * v[3 * i + 1] + J[i, r, 2] * v[3 * i + 2]
             out[3, i, r] = F[i, r]
     return out
+
+
+@numba.njit(**_JIT)
+def joint_velocities(J, dp, limits):
+    """v (18) solving J_i v_i = dp_i per leg, clipped to the joint speed limits; all zero if a
+    leg's Jacobian is singular (command no velocity rather than fail)."""
+    v = np.empty(18)
+    for i in range(6):
+        a = J[i]
+        det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]) - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+               + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+        if det == 0.0:
+            return np.zeros(18)
+        b0, b1, b2 = dp[i, 0], dp[i, 1], dp[i, 2]
+        x0 = (b0 * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]) - a[0, 1] * (b1 * a[2, 2] - a[1, 2] * b2)
+              + a[0, 2] * (b1 * a[2, 1] - a[1, 1] * b2)) / det
+        x1 = (a[0, 0] * (b1 * a[2, 2] - a[1, 2] * b2) - b0 * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+              + a[0, 2] * (a[1, 0] * b2 - b1 * a[2, 0])) / det
+        x2 = (a[0, 0] * (a[1, 1] * b2 - b1 * a[2, 1]) - a[0, 1] * (a[1, 0] * b2 - b1 * a[2, 0])
+              + b0 * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])) / det
+        for k, x in enumerate((x0, x1, x2)):
+            lim = limits[3 * i + k]
+            v[3 * i + k] = min(max(x, -lim), lim)
+    return v
+
+
+@numba.njit(**_JIT)
+def joint_targets(p_BF, dp, mount_angles, mount_radii, sides, l1, l2, lateral, shoulder, lo, hi, limits):
+    """Joint targets for foot targets in one call: clamped IK (q, 18), then v solving J(q) v = dp,
+    clipped (``joint_velocities``): the gait's ``TripodGait.joints``."""
+    q, _ = inverse_kinematics_clamped(p_BF, mount_angles, mount_radii, sides, l1, l2, lateral, shoulder, lo, hi)
+    J = foot_jacobians(q, mount_angles, sides, l1, l2, lateral)
+    return q, joint_velocities(J, dp, limits)

@@ -185,7 +185,7 @@ class Run:
         from tercap_drake.locomotion import gait
         from tercap_drake.perception import contact, observer
         for warm_up in (gait.warm_up_kernels, observer.warm_up_kernels, contact.warm_up_kernels):
-            warm_up()  # ~0.3 s once: never inside a real-time loop's first command period
+            warm_up()  # ~0.5 s once (from numba's cache): never inside a real-time loop's first command period
         try:
             self._build(spec, meshcat)
         except BaseException as e:
