@@ -7,11 +7,9 @@ simulation): fast."""
 import dataclasses
 import json
 import math
-import pathlib
 import typing
 
 import numpy as np
-import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 

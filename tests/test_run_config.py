@@ -1,7 +1,6 @@
 """The run configuration (tercap_drake.run_config): values out of range are refused up front with
 one line naming the key, and the CLI reports them as a usage error."""
 
-import dataclasses
 import subprocess
 import sys
 
