@@ -51,10 +51,11 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
 
     def add_command_log(pipe):  # the gait's commands, for the open-loop replays
         # At the plant's steps: the value each step read (and, being cached then, free to log;
-        # at the gait's 240 Hz the log cost the loop an extra command evaluation per tick). A
-        # publish, like the step, sees the command from before a gait tick at the same time; a
-        # logger in a discrete update would see the tick's new command at the 1 in 25 steps where
-        # the two coincide, and a replay of that drifts (1.4e-4 m in 3 s, measured).
+        # at the gait's 240 Hz the log cost the loop an extra command evaluation per tick). The
+        # plant steps in an unrestricted update (Drake's sampled output ports), so at a gait tick
+        # of the same time it reads the command from before the tick, as a publish does; a logger
+        # in a discrete update would see the tick's new command at the 1 in 25 steps where the
+        # two coincide, and a replay of that drifts (1.4e-4 m in 3 s, measured).
         # tests/test_walking_benchmark.py holds the replay to the closed loop bit for bit.
         sink = pipe.builder.AddSystem(VectorLogSink(36, cfg.sim.time_step))
         pipe.builder.Connect(pipe.gait.GetOutputPort("desired_state"), sink.get_input_port())
