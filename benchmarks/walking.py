@@ -75,11 +75,11 @@ def closed_loop(scenario_name: str, seconds: float, replay: bool = True, config=
     data = log[0].FindLog(run.simulator.get_context())
     rows = run.footfall_log.rows
     pctx = run.pipe.planner.GetMyContextFromRoot(run.simulator.get_context())
+    waits = run.pipe.planner.wait_times(pctx)
     info = {"walked_m": float(status[0]), "paths_planned": int(status[1]), "footfalls": len(rows),
             "accepted": int(sum(r["accepted"] for r in rows)),
             "replan_s": [round(x, 3) for x in run.pipe.planner.replan_times(pctx)],
-            "planner_wait_s": float(sum(run.pipe.planner.wait_times(pctx))),
-            "planner_waits_s": [round(x, 3) for x in run.pipe.planner.wait_times(pctx)]}
+            "planner_wait_s": float(sum(waits)), "planner_waits_s": [round(x, 3) for x in waits]}
     run.close()
     return seconds / wall, wall, data.sample_times().copy(), data.data().copy(), cfg, info
 

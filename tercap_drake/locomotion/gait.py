@@ -271,7 +271,7 @@ class TripodGait:
 
     def end_of(self, plan: HalfCycle, landing_z=None) -> np.ndarray:
         cfg = self.config
-        return self.targets(plan, cfg.swing_points * cfg.dt + cfg.double_support + 1e-9,
+        return self.targets(plan, self.t_swing + cfg.double_support + 1e-9,
                             landing_z=landing_z)[0]
 
     def settle(self, swing_tripod: int, p_now: np.ndarray) -> HalfCycle:
@@ -539,7 +539,7 @@ class TripodGaitController(LeafSystem):
             # The tripod that took over the load last is stance; the other one still hovers
             # shift_height up: lower it so the robot stands on all six feet.
             gs.half_cycle = self.core.settle(1 - gs.swing_tripod, p_now)
-            gs.tick = cfg.swing_points
+            gs.tick = self.core.swing_points
             gs.raised = False
         else:
             return False
@@ -567,7 +567,7 @@ class TripodGaitController(LeafSystem):
         xd = state.get_mutable_discrete_state(self._xd).get_mutable_value()
         plan = gs.half_cycle
         if standing:
-            q, _ = self.core.joints(self.core.end_of(plan, self._landing_z(gs)), np.zeros((6, 3)))
+            q, _ = core.joints(core.end_of(plan, self._landing_z(gs)), np.zeros((6, 3)))
             xd[:36] = np.concatenate([q, np.zeros(d.NUM_JOINTS)])
             xd[36:42] = 0.0
             xd[42:44] = [0.0, -1.0]
@@ -578,20 +578,20 @@ class TripodGaitController(LeafSystem):
             gated = plan.handover and self._contact.HasValue(context) and cfg.double_support > 0
             if gated and tau >= 0.5 * t_swing:
                 if gs.handover is None:
-                    gs.handover = Handover(cfg, d.TRIPODS[plan.swing_tripod], self.core.neutral[0, 2])
+                    gs.handover = Handover(cfg, d.TRIPODS[plan.swing_tripod], core.neutral[0, 2])
                 ho = gs.handover
                 if ho.lift_from < 0:
-                    p, dp = self.core.targets(plan, tau, 1.0)       # nominal sink, no rise yet
+                    p, dp = core.targets(plan, tau, 1.0)       # nominal sink, no rise yet
                     fz = self._F_B.Eval(context)[2::3] if self._F_B.HasValue(context) else None
                     waiting = ho.step((tau - t_swing) / cfg.double_support, self._contact.Eval(context),
                                       p[:, 2], dp[:, 2], fz)
                     if ho.lift_from < 0:
                         ho.apply(p, dp, waiting)   # (a waiting tick stops the half cycle's clock)
                 if ho.lift_from >= 0:
-                    p, dp = self.core.targets(plan, tau, ho.lift_from, ho.landing_z)
+                    p, dp = core.targets(plan, tau, ho.lift_from, ho.landing_z)
             else:
-                p, dp = self.core.targets(plan, tau)
-            xd[:18], xd[18:36] = self.core.joints(p, dp)
+                p, dp = core.targets(plan, tau)
+            xd[:18], xd[18:36] = core.joints(p, dp)
             xd[36:42] = 0.0
             if tick < core.swing_points and not plan.skip_swing:
                 xd[36:42][list(d.TRIPODS[plan.swing_tripod])] = 1.0

@@ -163,9 +163,8 @@ def warm_up_kernels() -> float:
     """Load the estimator's compiled tick before a real-time clock starts (seconds taken)."""
     import time
     t0 = time.perf_counter()
-    for config in (ContactConfig(), ContactConfig(mode="sensor")):
-        estimator_update(config, np.zeros(3 * NUM_LEGS if config.mode == "grf" else NUM_LEGS),
-                         np.zeros(NUM_LEGS), np.zeros(NUM_LEGS))
+    # (one call: both modes compile to the same signature)
+    estimator_update(ContactConfig(), np.zeros(3 * NUM_LEGS), np.zeros(NUM_LEGS), np.zeros(NUM_LEGS))
     return time.perf_counter() - t0
 
 

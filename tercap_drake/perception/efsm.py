@@ -57,7 +57,8 @@ it follows Table 4 exactly.
 Abstract state: the system's memory (:class:`_Memory`) is never changed once made, so Drake's
 copies of it, two per update, share it; an update copies the recorder once and stores a new
 memory. The recordings are chains of immutable nodes (appending is O(1) and copying the recorder
-copies six references); finished messages are frozen. The leg phases live in discrete state and drive the ``phase`` output.
+copies six references); finished messages are frozen. The leg phases live in discrete state and
+drive the ``phase`` output.
 """
 
 import dataclasses

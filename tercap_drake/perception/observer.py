@@ -73,9 +73,7 @@ class LegDynamics:
         self.params = _chain_parameters(plant)
 
     def torques(self, q, v, vdot) -> np.ndarray:
-        # (writable copies, checked for size: numba compiles again for a read-only array and
-        # checks no bounds)
-        return leg_inverse_dynamics(d._w18(q), d._w18(v), d._w18(vdot), *self.params)
+        return leg_inverse_dynamics(d.joint_vector(q), d.joint_vector(v), d.joint_vector(vdot), *self.params)
 
 
 def _chain_parameters(plant):
@@ -197,7 +195,7 @@ class EndEffectorStateObserver(LeafSystem):
     def _Remember(self, context, state):
         # (writable copies: a read-only array would make numba compile the kernel again, in the loop)
         state.get_mutable_discrete_state().set_value(remember_velocity(
-            np.array(context.get_discrete_state_vector().get_value()), np.array(self._v.Eval(context), float),
+            np.array(context.get_discrete_state_vector().get_value()), d.joint_vector(self._v.Eval(context)),
             context.get_time()))
 
     def _CalcObservation(self, context, value):
@@ -222,6 +220,6 @@ def warm_up_kernels() -> float:
     import time
     t0 = time.perf_counter()
     q, z = d.nominal_joint_positions(), np.zeros(d.NUM_JOINTS)
-    d.observe_all(q, z, z, np.eye(3), np.zeros(3), GRAVITY_M, SINGULAR_DET, z, d._NO_CHAIN)
+    d.observe_all(q, z, z, np.eye(3), np.zeros(3), GRAVITY_M, SINGULAR_DET)  # (one signature, with or without dynamics)
     remember_velocity(np.zeros(2 * d.NUM_JOINTS + 2), z, 0.0)
     return time.perf_counter() - t0

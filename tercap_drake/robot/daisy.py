@@ -348,13 +348,11 @@ def gravity_torques(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
 # The same geometry as the per-leg functions above, on all six legs at once: the gait controller
 # and the observer call these at 240-250 Hz, so they run compiled (tercap_drake.robot.daisy_kernels).
 
-def _q18(q) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(q, float).reshape(NUM_JOINTS))
-
-
-def _w18(q) -> np.ndarray:
-    """A writable float copy of 18 joint values (see observe_all); a ValueError for another size
-    (the kernels do not check bounds)."""
+def joint_vector(q) -> np.ndarray:
+    """18 joint values as a fresh, writable float array for the compiled kernels; a ValueError
+    for another size (the kernels check no bounds). Always a copy: numba compiles a kernel
+    again for a read-only array (a slice of Drake's state, say), and that first call would hold
+    a real-time loop for seconds."""
     a = np.array(q, float)
     if a.size != NUM_JOINTS:
         raise ValueError(f"expected {NUM_JOINTS} joint values, got an array of shape {a.shape}")
@@ -363,7 +361,7 @@ def _w18(q) -> np.ndarray:
 
 def foot_jacobians_all(q: np.ndarray) -> np.ndarray:
     """Per-leg 3x3 foot Jacobians (6x3x3); equals ``foot_jacobians``."""
-    return _k.foot_jacobians(_q18(q), MOUNT_ANGLES, SIDES, *LINK_LENGTHS, FOOT_LATERAL)
+    return _k.foot_jacobians(joint_vector(q), MOUNT_ANGLES, SIDES, *LINK_LENGTHS, FOOT_LATERAL)
 
 
 def inverse_kinematics_clamped(p_BF: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -389,7 +387,7 @@ def joint_targets_all(p_BF: np.ndarray, dp_BF: np.ndarray) -> tuple[np.ndarray, 
 
 def foot_positions_all(q: np.ndarray) -> np.ndarray:
     """p_BF for all feet (6x3); equals ``foot_positions``."""
-    return _k.foot_positions(_q18(q), MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL,
+    return _k.foot_positions(joint_vector(q), MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL,
                              SHOULDER_HEIGHT)
 
 
@@ -414,7 +412,7 @@ def gravity_torques_all(q: np.ndarray, g_B: np.ndarray) -> np.ndarray:
     With S_j the mass-weighted centre of everything joint j carries and M_j its mass, the torque
     about axis a_j through c_j is ``a_j . ((S_j - M_j c_j) x g)``.
     """
-    return _k.gravity_torques(_q18(q), np.asarray(g_B, float), MOUNT_ANGLES, MOUNT_RADII, SIDES,
+    return _k.gravity_torques(joint_vector(q), np.asarray(g_B, float), MOUNT_ANGLES, MOUNT_RADII, SIDES,
                               LINK_LENGTHS[0], SHOULDER_HEIGHT, _BODY_MASS, _BODY_COM)
 
 
@@ -430,13 +428,12 @@ def observe_all(q, v, tau, R_MB, p_MB, g_M, singular_det: float, vdot=None, chai
     leg ``chain`` (``perception.observer.LegDynamics.params``) and ``vdot``, the legs' own
     inertial torques are removed from the forces first."""
     dynamics = chain is not None
-    # Fresh (writable) copies: numba compiles a kernel again for a read-only array (a
-    # RigidTransform's translation, a slice of Drake's state), and that first call would hold a
-    # real-time loop for seconds. Copying six small arrays costs ~2 us.
+    # Fresh (writable) copies, as joint_vector's (a RigidTransform's translation is read-only);
+    # copying six small arrays costs ~2 us.
     R, p, g = np.array(R_MB, float, order="C"), np.array(p_MB, float), np.array(g_M, float)
     if R.shape != (3, 3) or p.shape != (3,) or g.shape != (3,):
         raise ValueError(f"observe_all: R_MB must be 3x3, p_MB and g_M 3-vectors; got {R.shape}, {p.shape}, {g.shape}")
-    return _k.observe(_w18(q), _w18(v), _w18(tau), R, p, g, _w18(vdot) if dynamics else _w18(v), dynamics,
+    return _k.observe(joint_vector(q), joint_vector(v), joint_vector(tau), R, p, g, joint_vector(vdot) if dynamics else joint_vector(v), dynamics,
                       *(chain if dynamics else _NO_CHAIN),
                       MOUNT_ANGLES, MOUNT_RADII, SIDES, *LINK_LENGTHS, FOOT_LATERAL, SHOULDER_HEIGHT,
                       _BODY_MASS, _BODY_COM, float(singular_det))
@@ -453,6 +450,4 @@ def warm_up_kernels() -> float:
     inverse_kinematics_clamped(foot_positions_all(q))
     rhs = np.ascontiguousarray(gravity_torques_all(q, np.array([0.0, 0.0, -9.81])))
     _k.foot_forces(J, rhs, 1e-9)
-    z = np.zeros(NUM_JOINTS)
-    observe_all(q, z, z, np.eye(3), np.zeros(3), np.array([0.0, 0.0, -GRAVITY]), 1e-6)
     return time.perf_counter() - t0
